@@ -55,9 +55,7 @@ class SliceParameters:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise ParameterError(
-                f"method must be one of {', '.join(METHODS)}, got {self.method!r}"
-            )
+            raise ParameterError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.layers is not None and self.layer_thickness is not None:
             raise ParameterError("give either layers or layer_thickness, not both")
         if self.layers is not None and (

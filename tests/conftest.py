@@ -30,7 +30,5 @@ def shared_data() -> Path:
     """
     found = _data_dir()
     if found is None:
-        pytest.skip(
-            "real models not found: put them in ../shared/data or set SLICER_TEST_DATA"
-        )
+        pytest.skip("real models not found: put them in ../shared/data or set SLICER_TEST_DATA")
     return found

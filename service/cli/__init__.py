@@ -35,8 +35,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as error:
         name = getattr(error, "filename", None) or ""
         detail = error.strerror or str(error)
-        print(f"slicer: error: {name}: {detail}" if name else f"slicer: error: {detail}",
-              file=sys.stderr)
+        print(
+            f"slicer: error: {name}: {detail}" if name else f"slicer: error: {detail}",
+            file=sys.stderr,
+        )
         return 1
     except KeyboardInterrupt:
         print("slicer: interrupted", file=sys.stderr)
