@@ -21,3 +21,9 @@ class ParameterError(SlicerError):
     """A slicing parameter is invalid or would exceed a limit."""
 
     title = "Invalid slicing parameters"
+
+
+class ResultFormatError(SlicerError):
+    """A result document does not follow the ``slicer-result/1`` schema."""
+
+    title = "Invalid result document"

@@ -1,0 +1,180 @@
+"""Write a SliceResult as a ``slicer-result/1`` JSON document (DESIGN §4)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from slicer_core.cloud import PointCloud
+from slicer_core.result import Contour, Layer, SliceResult
+
+SCHEMA = "slicer-result/1"
+
+
+def source_of(cloud: PointCloud) -> dict[str, Any]:
+    """The ``source`` mapping of a result document, taken from the cloud that was sliced.
+
+    Parameters
+    ----------
+    cloud : PointCloud
+        The cloud as read.
+
+    Returns
+    -------
+    dict
+        ``{"format", "points", "dropped", "bounds"}``: ``dropped`` is the total number of
+        rows discarded while reading, ``bounds`` the ``(2, 3)`` minimum and maximum corners.
+    """
+    return {
+        "format": cloud.format,
+        "points": len(cloud.points),
+        "dropped": cloud.dropped_total,
+        "bounds": cloud.bounds.tolist(),
+    }
+
+
+def result_to_dict(
+    result: SliceResult,
+    *,
+    source: Mapping[str, Any] | None = None,
+    seconds: Mapping[str, float] | None = None,
+) -> dict[str, Any]:
+    """The ``slicer-result/1`` document of a result, as plain JSON-ready values.
+
+    Parameters
+    ----------
+    result : SliceResult
+        What the pipeline produced.
+    source : mapping, optional
+        ``{"format", "points", "dropped", "bounds"}`` of the input (see `source_of`);
+        written as ``null`` when not given. Extra keys are copied as they are.
+    seconds : mapping of str to float, optional
+        Wall-clock times by phase, e.g. ``{"read": 0.1, "slice": 1.2}``; ``{}`` when not
+        given.
+
+    Returns
+    -------
+    dict
+        Only str, int, float (always finite), bool, None, lists and dicts. Optional
+        figures that are not finite (an error mean over no points) become ``None``.
+
+    Raises
+    ------
+    ValueError
+        When a value that must be a number (a height, an area, a coordinate, a
+        parameter) is not finite: that is a bug upstream, never written silently.
+    """
+    parameters = result.parameters
+    metrics = result.metrics
+    return {
+        "schema": SCHEMA,
+        "source": None if source is None else _source(source),
+        "parameters": {
+            "method": parameters.method,
+            "layer_thickness": _number(parameters.layer_thickness, "parameters.layer_thickness"),
+            "build_direction": [
+                _number(c, "parameters.build_direction") for c in parameters.build_direction
+            ],
+            "column_radius": _number(parameters.column_radius, "parameters.column_radius"),
+            "cluster_distance": _number(parameters.cluster_distance, "parameters.cluster_distance"),
+            "neighbors": int(parameters.neighbors),
+            "stop_distance": _number(parameters.stop_distance, "parameters.stop_distance"),
+            "point_spacing": _number(parameters.point_spacing, "parameters.point_spacing"),
+        },
+        "layers": [_layer(layer, f"layers[{i}]") for i, layer in enumerate(result.layers)],
+        "metrics": {
+            "layers": int(metrics.layers),
+            "contours": int(metrics.contours),
+            "cumulative_error": _optional(metrics.cumulative_error),
+            "mean_error": _optional(metrics.mean_error),
+            "unscored_layers": int(metrics.unscored_layers),
+            "seconds": {} if seconds is None else {k: _optional(v) for k, v in seconds.items()},
+        },
+    }
+
+
+def result_to_json(
+    result: SliceResult,
+    *,
+    source: Mapping[str, Any] | None = None,
+    seconds: Mapping[str, float] | None = None,
+) -> str:
+    """The ``slicer-result/1`` document as JSON text: one top-level key, one layer a line.
+
+    Parameters and returns as `result_to_dict`; the text ends with a newline, never holds
+    ``NaN`` or ``Infinity``, and floats keep their exact value (shortest round-trip form).
+    """
+    data = result_to_dict(result, source=source, seconds=seconds)
+    lines = []
+    for key, value in data.items():
+        if key == "layers" and value:
+            body = ",\n".join(f"    {_dumps(layer)}" for layer in value)
+            lines.append(f"  {_dumps(key)}: [\n{body}\n  ]")
+        else:
+            lines.append(f"  {_dumps(key)}: {_dumps(value)}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, allow_nan=False, separators=(", ", ": "))
+
+
+def _layer(layer: Layer, where: str) -> dict[str, Any]:
+    return {
+        "index": int(layer.index),
+        "z": _number(layer.z, f"{where}.z"),
+        "points": int(layer.points),
+        "contours": [
+            _contour(contour, f"{where}.contours[{j}]") for j, contour in enumerate(layer.contours)
+        ],
+        "error": {"mean": _optional(layer.error.mean), "sum": _optional(layer.error.sum)},
+    }
+
+
+def _contour(contour: Contour, where: str) -> dict[str, Any]:
+    points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(points).all():
+        raise ValueError(f"{where}.points holds non-finite coordinates")
+    data: dict[str, Any] = {
+        "points": points.tolist(),
+        "closed": bool(contour.closed),
+        "hole": bool(contour.hole),
+        "area": _number(contour.area, f"{where}.area"),
+        "class_points": int(contour.class_points),
+    }
+    if not contour.closed:
+        data["reason"] = contour.reason
+    return data
+
+
+def _source(source: Mapping[str, Any]) -> dict[str, Any]:
+    data = dict(source)
+    for key in ("points", "dropped"):
+        if key in data:
+            data[key] = int(data[key])
+    if "format" in data:
+        data["format"] = str(data["format"])
+    if "bounds" in data:
+        bounds = np.asarray(data["bounds"], dtype=np.float64)
+        if not np.isfinite(bounds).all():
+            raise ValueError("source.bounds holds non-finite values")
+        data["bounds"] = bounds.tolist()
+    return data
+
+
+def _number(value: float, where: str) -> float:
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{where} is not finite: {number}")
+    return number
+
+
+def _optional(value: float | None) -> float | None:
+    if value is None:
+        return None
+    number = float(value)
+    return number if math.isfinite(number) else None

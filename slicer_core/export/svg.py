@@ -1,0 +1,212 @@
+"""SVG drawings of a result: a sheet with every layer in a grid, or a single layer."""
+
+from __future__ import annotations
+
+import math
+import operator
+from dataclasses import dataclass
+from xml.sax.saxutils import escape
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slicer_core.errors import ParameterError
+from slicer_core.result import Layer, SliceResult
+
+SHEET_CELL = 200.0  # side of one layer's square cell on the sheet, in SVG user units
+LAYER_CELL = 600.0  # side of the drawing of a single layer
+_MARGIN = 8.0  # blank border inside a cell
+_GAP = 12.0  # space between cells and around the grid
+_LABEL = 18.0  # height of the caption under a cell
+_SCALE_BAR = 34.0  # height of the band that holds the scale bar
+_FONT = 'font-family="sans-serif" font-size="12"'
+_FILL = 'fill="#4a90d9" fill-opacity="0.35" stroke="#1f4e79" stroke-width="1"'
+_OPEN = 'fill="none" stroke="#d0021b" stroke-width="1" stroke-dasharray="4 2"'
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """Maps slicing-plane xy to SVG user units: one scale, y pointing up."""
+
+    x_min: float
+    y_max: float
+    width: float
+    height: float
+    extent: float
+    scale: float
+
+
+def svg_sheet(result: SliceResult) -> str:
+    """Every layer of a result in a grid of cells, all at one common scale.
+
+    Each cell shows its layer's closed rings as one ``<path>`` with
+    ``fill-rule="evenodd"`` (so holes stay empty), open contours as unfilled
+    ``<polyline>`` elements, and the layer index and height underneath. A scale bar of a
+    round length, labelled with its value in the cloud's units, runs under the grid.
+
+    Parameters
+    ----------
+    result : SliceResult
+
+    Returns
+    -------
+    str
+        A standalone SVG document (no external resources) with a ``viewBox``; one
+        ``<g class="layer">`` per layer, in layer order.
+    """
+    layers = result.layers
+    columns = max(1, math.ceil(math.sqrt(len(layers))))
+    rows = max(1, math.ceil(len(layers) / columns))
+    frame = _frame(result, SHEET_CELL)
+    width = _GAP + columns * (SHEET_CELL + _GAP)
+    grid_height = _GAP + rows * (SHEET_CELL + _LABEL + _GAP)
+    parts = [f"<title>slicer result: {len(layers)} layers</title>"]
+    for position, layer in enumerate(layers):
+        x0 = _GAP + (position % columns) * (SHEET_CELL + _GAP)
+        y0 = _GAP + (position // columns) * (SHEET_CELL + _LABEL + _GAP)
+        parts.append(_cell(layer, frame, x0, y0, SHEET_CELL))
+    if not layers:
+        parts.append(f'<text x="{_GAP}" y="{_GAP + 12}" {_FONT}>no layers</text>')
+    parts.append(_scale_bar(frame, _GAP, grid_height))
+    return _document(width, grid_height + _SCALE_BAR, parts)
+
+
+def svg_layer(result: SliceResult, index: int) -> str:
+    """One layer of a result, drawn like a cell of `svg_sheet` but larger.
+
+    The frame is that of the whole result, so the drawings of all layers of one result
+    share their scale and position and can be flipped through.
+
+    Parameters
+    ----------
+    result : SliceResult
+    index : int
+        Position of the layer in ``result.layers`` (0 is the lowest).
+
+    Returns
+    -------
+    str
+        A standalone SVG document with a ``viewBox``.
+
+    Raises
+    ------
+    ParameterError
+        When ``index`` is not a valid layer position; the message names the range.
+    """
+    count = len(result.layers)
+    try:
+        position = operator.index(index)
+    except TypeError:
+        raise ParameterError(f"layer index must be an integer, got {index!r}") from None
+    if isinstance(index, bool) or not 0 <= position < count:
+        valid = f"between 0 and {count - 1}" if count else "unavailable: the result has no layers"
+        raise ParameterError(f"layer index must be {valid}, got {index!r}")
+    layer = result.layers[position]
+    frame = _frame(result, LAYER_CELL)
+    width = 2 * _GAP + LAYER_CELL
+    grid_height = 2 * _GAP + LAYER_CELL + _LABEL
+    parts = [
+        f"<title>slicer layer {layer.index}, z = {_label(layer.z)}</title>",
+        _cell(layer, frame, _GAP, _GAP, LAYER_CELL),
+        _scale_bar(frame, _GAP, grid_height),
+    ]
+    return _document(width, grid_height + _SCALE_BAR, parts)
+
+
+def _document(width: float, height: float, parts: list[str]) -> str:
+    head = (
+        f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width:g} {height:g}" '
+        f'width="{width:g}" height="{height:g}">'
+    )
+    background = f'<rect width="{width:g}" height="{height:g}" fill="white"/>'
+    return "\n".join(['<?xml version="1.0" encoding="UTF-8"?>', head, background, *parts, "</svg>"])
+
+
+def _frame(result: SliceResult, cell: float) -> _Frame:
+    rings = [c.points for layer in result.layers for c in layer.contours if len(c.points)]
+    if rings:
+        stacked = np.concatenate([np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rings])
+        low, high = stacked.min(axis=0), stacked.max(axis=0)
+    else:
+        low, high = np.zeros(2), np.ones(2)
+    extent = float(max(high[0] - low[0], high[1] - low[1]))
+    if not extent > 0.0:
+        extent = 1.0
+    return _Frame(
+        x_min=float(low[0]),
+        y_max=float(high[1]),
+        width=float(high[0] - low[0]),
+        height=float(high[1] - low[1]),
+        extent=extent,
+        scale=(cell - 2 * _MARGIN) / extent,
+    )
+
+
+def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str:
+    inner = cell - 2 * _MARGIN
+    left = x0 + _MARGIN + (inner - frame.width * frame.scale) / 2
+    top = y0 + _MARGIN + (inner - frame.height * frame.scale) / 2
+    rings = []
+    polylines = []
+    for contour in layer.contours:
+        points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
+        if len(points) == 0:
+            continue
+        xy = _to_svg(points, frame, left, top)
+        if contour.closed:
+            rings.append("M" + " L".join(xy) + " Z")
+        else:
+            polylines.append(f'<polyline class="open" {_OPEN} points="{" ".join(xy)}"/>')
+    caption = f"layer {layer.index}, z = {_label(layer.z)}"
+    parts = [
+        f'<g class="layer" id="layer-{layer.index}" data-z="{float(layer.z)!r}">',
+        f'<rect class="cell" x="{x0:g}" y="{y0:g}" width="{cell:g}" height="{cell:g}" '
+        'fill="none" stroke="#cccccc"/>',
+    ]
+    if rings:
+        parts.append(f'<path class="rings" fill-rule="evenodd" {_FILL} d="{" ".join(rings)}"/>')
+    parts.extend(polylines)
+    parts.append(
+        f'<text class="caption" x="{x0 + cell / 2:g}" y="{y0 + cell + 13:g}" '
+        f'text-anchor="middle" {_FONT}>{escape(caption)}</text>'
+    )
+    parts.append("</g>")
+    return "\n".join(parts)
+
+
+def _to_svg(points: NDArray[np.float64], frame: _Frame, left: float, top: float) -> list[str]:
+    x = left + (points[:, 0] - frame.x_min) * frame.scale
+    y = top + (frame.y_max - points[:, 1]) * frame.scale
+    return [f"{a:.2f},{b:.2f}" for a, b in zip(x.tolist(), y.tolist(), strict=True)]
+
+
+def _scale_bar(frame: _Frame, x0: float, y0: float) -> str:
+    length = _round_length(frame.extent / 4)
+    pixels = length * frame.scale
+    y = y0 + 8
+    return "\n".join(
+        [
+            f'<g class="scale-bar" data-length="{length!r}" data-pixels="{pixels!r}">',
+            f'<line x1="{x0:g}" y1="{y:g}" x2="{x0 + pixels:.2f}" y2="{y:g}" '
+            'stroke="black" stroke-width="2"/>',
+            f'<line x1="{x0:g}" y1="{y - 4:g}" x2="{x0:g}" y2="{y + 4:g}" stroke="black"/>',
+            f'<line x1="{x0 + pixels:.2f}" y1="{y - 4:g}" x2="{x0 + pixels:.2f}" '
+            f'y2="{y + 4:g}" stroke="black"/>',
+            f'<text x="{x0 + pixels + 6:.2f}" y="{y + 4:g}" {_FONT}>{_label(length)}</text>',
+            "</g>",
+        ]
+    )
+
+
+def _round_length(target: float) -> float:
+    """The largest 1, 2 or 5 times a power of ten not above ``target`` (> 0)."""
+    exponent = math.floor(math.log10(target))
+    for mantissa in (5, 2, 1):
+        length = float(f"{mantissa}e{exponent}")
+        if length <= target:
+            return length
+    return float(f"1e{exponent - 1}")  # pragma: no cover - log10 rounding only
+
+
+def _label(value: float) -> str:
+    return np.format_float_positional(value, precision=6, unique=True, fractional=False, trim="-")
