@@ -144,6 +144,59 @@ def layer_heights(points: NDArray[np.float64], layers: int) -> NDArray[np.float6
     return low + (np.arange(layers) + 0.5) * (high - low) / layers
 
 
+@dataclass(frozen=True)
+class Case:
+    """A sampled model with the exact sections at the pipeline's layer heights.
+
+    Attributes
+    ----------
+    name : str
+        Model name (a key of :data:`MODELS` or free text).
+    mesh : trimesh.Trimesh
+        The mesh, up axis already on +z.
+    points : (n, 3) float64
+        The cloud (same frame as ``mesh``): slice with ``build_direction=(0, 0, 1)``.
+    spacing : float
+        Point spacing of the noise-free cloud, the unit of distances.
+    heights : (layers,) float64
+        Slab centres, as the pipeline computes them with ``layers=N``.
+    truths : list of shapely geometry
+        The exact section at each height.
+    """
+
+    name: str
+    mesh: trimesh.Trimesh
+    points: NDArray[np.float64]
+    spacing: float
+    heights: NDArray[np.float64]
+    truths: list[BaseGeometry]
+
+
+def build_case(
+    mesh: trimesh.Trimesh,
+    *,
+    name: str,
+    points: int = 100_000,
+    layers: int = 40,
+    seed: int = 0,
+    density: float | None = None,
+    noise: float = 0.0,
+) -> Case:
+    """Sample ``mesh`` (up axis on +z) and cut its exact sections at the layer heights.
+
+    ``noise`` is the Gaussian sigma in units of the noise-free cloud's spacing.
+    """
+    from slicer_core.spacing import point_spacing
+
+    cloud = sample_surface(mesh, points, seed=seed, density=density)
+    spacing = point_spacing(cloud)
+    if noise > 0.0:
+        rng = np.random.default_rng([seed, 1])
+        cloud = cloud + rng.normal(scale=noise * spacing, size=cloud.shape)
+    heights = layer_heights(cloud, layers)
+    return Case(name, mesh, cloud, spacing, heights, mesh_sections(mesh, heights))
+
+
 # --------------------------------------------------------------------------- sections
 
 
@@ -391,7 +444,7 @@ class Summary:
 
 
 def evaluate(
-    result: SliceResult,
+    result: SliceResult | Sequence[Layer],
     truths: Sequence[BaseGeometry],
     spacing: float,
     *,
@@ -401,8 +454,8 @@ def evaluate(
 
     Parameters
     ----------
-    result : SliceResult
-        What the pipeline produced (``build_direction=(0, 0, 1)``).
+    result : SliceResult or sequence of Layer
+        What the pipeline (``build_direction=(0, 0, 1)``) or a peer produced.
     truths : sequence of shapely geometry
         One exact section per layer, from :func:`mesh_sections`.
     spacing : float
@@ -415,11 +468,12 @@ def evaluate(
     ValueError
         When the layer count or the heights disagree.
     """
-    if len(result.layers) != len(truths):
-        raise ValueError(f"{len(result.layers)} layers but {len(truths)} truths")
+    layers = tuple(result.layers) if isinstance(result, SliceResult) else tuple(result)
+    if len(layers) != len(truths):
+        raise ValueError(f"{len(layers)} layers but {len(truths)} truths")
     if heights is not None:
         heights = np.asarray(heights, dtype=np.float64)
-        produced = np.array([layer.z for layer in result.layers])
+        produced = np.array([layer.z for layer in layers])
         span = float(np.ptp(heights)) if len(heights) > 1 else 1.0
         if len(heights) != len(produced) or not np.allclose(
             produced, heights, rtol=0.0, atol=1e-6 * span
@@ -429,8 +483,7 @@ def evaluate(
                 f"{np.max(np.abs(produced - heights)):.3g}"
             )
     scores = tuple(
-        compare_layer(layer, truth, spacing)
-        for layer, truth in zip(result.layers, truths, strict=True)
+        compare_layer(layer, truth, spacing) for layer, truth in zip(layers, truths, strict=True)
     )
     closed = sum(s.contours for s in scores)
     samples = sum(s.boundary_samples for s in scores)
