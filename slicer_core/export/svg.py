@@ -60,7 +60,7 @@ def svg_sheet(result: SliceResult) -> str:
     frame = _frame(result, SHEET_CELL)
     width = _GAP + columns * (SHEET_CELL + _GAP)
     grid_height = _GAP + rows * (SHEET_CELL + _LABEL + _GAP)
-    parts = [f"<title>slicer result: {len(layers)} layers</title>"]
+    parts = []
     for position, layer in enumerate(layers):
         x0 = _GAP + (position % columns) * (SHEET_CELL + _GAP)
         y0 = _GAP + (position // columns) * (SHEET_CELL + _LABEL + _GAP)
@@ -68,7 +68,7 @@ def svg_sheet(result: SliceResult) -> str:
     if not layers:
         parts.append(f'<text x="{_GAP}" y="{_GAP + 12}" {_FONT}>no layers</text>')
     parts.append(_scale_bar(frame, _GAP, grid_height))
-    return _document(width, grid_height + _SCALE_BAR, parts)
+    return _document(width, grid_height + _SCALE_BAR, f"slicer result: {len(layers)} layers", parts)
 
 
 def svg_layer(result: SliceResult, index: int) -> str:
@@ -105,21 +105,22 @@ def svg_layer(result: SliceResult, index: int) -> str:
     frame = _frame(result, LAYER_CELL)
     width = 2 * _GAP + LAYER_CELL
     grid_height = 2 * _GAP + LAYER_CELL + _LABEL
+    title = f"slicer result, layer {layer.index} of {count}, z = {_label(layer.z)}"
     parts = [
-        f"<title>slicer layer {layer.index}, z = {_label(layer.z)}</title>",
         _cell(layer, frame, _GAP, _GAP, LAYER_CELL),
         _scale_bar(frame, _GAP, grid_height),
     ]
-    return _document(width, grid_height + _SCALE_BAR, parts)
+    return _document(width, grid_height + _SCALE_BAR, title, parts)
 
 
-def _document(width: float, height: float, parts: list[str]) -> str:
+def _document(width: float, height: float, title: str, parts: list[str]) -> str:
     head = (
         f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width:g} {height:g}" '
         f'width="{width:g}" height="{height:g}">'
     )
     background = f'<rect width="{width:g}" height="{height:g}" fill="white"/>'
-    return "\n".join(['<?xml version="1.0" encoding="UTF-8"?>', head, background, *parts, "</svg>"])
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', head, f"<title>{escape(title)}</title>"]
+    return "\n".join([*lines, background, *parts, "</svg>"]) + "\n"
 
 
 def _frame(result: SliceResult, cell: float) -> _Frame:
