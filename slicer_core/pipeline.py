@@ -7,8 +7,17 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from slicer_core.parameters import SliceParameters
-from slicer_core.result import SliceResult
+from slicer_core.accuracy import contour_segments, distances_to_segments
+from slicer_core.auto import resolve_parameters
+from slicer_core.classify import classify_points
+from slicer_core.contour import trace_contour
+from slicer_core.errors import ParameterError, PointCloudError
+from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
+from slicer_core.parameters import ResolvedParameters, SliceParameters
+from slicer_core.projection import project_slab
+from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
+from slicer_core.spacing import point_spacing
+from slicer_core.topology import nest_rings, signed_area
 
 Progress = Callable[[int, int], None]
 
@@ -28,10 +37,123 @@ def slice_point_cloud(
     parameters : SliceParameters
         What to do; ``None`` fields are resolved automatically and reported.
     progress : callable(layers_done, layers_total), optional
-        Called once before the first layer (with 0) and after every layer.
+        Called once before the first layer (with 0) and after every layer. An
+        exception it raises (a cancel, say) stops the slice and propagates.
 
     Returns
     -------
     SliceResult
+        Layers in increasing height; contour points in the plane of the build
+        direction (for the default +z, the input's x and y).
+
+    Raises
+    ------
+    PointCloudError
+        Fewer than two distinct points, a wrong shape, or non-finite values.
+    ParameterError
+        A plan beyond ``parameters.max_layers``.
     """
-    raise NotImplementedError("pipeline is being written")
+    cloud = _validated(points)
+    rotation = rotation_to_z(parameters.build_direction)
+    if not np.array_equal(rotation, np.eye(3)):
+        cloud = cloud @ rotation.T
+    order = np.argsort(cloud[:, 2], kind="stable")
+    cloud = cloud[order]
+    z = cloud[:, 2]
+    heights, thickness = plan_heights(
+        float(z[0]),
+        float(z[-1]),
+        layers=parameters.layers,
+        layer_thickness=parameters.layer_thickness,
+        max_layers=parameters.max_layers,
+    )
+    resolved = resolve_parameters(
+        parameters, point_spacing=point_spacing(cloud), layer_thickness=thickness
+    )
+    starts, stops = slab_bounds(z, heights, thickness / 2)
+    total = len(heights)
+    if progress is not None:
+        progress(0, total)
+    layers = []
+    for index, height in enumerate(heights):
+        slab = cloud[starts[index] : stops[index]]
+        layers.append(_slice_layer(index, float(height), slab, resolved))
+        if progress is not None:
+            progress(index + 1, total)
+    return SliceResult(parameters=resolved, layers=tuple(layers), metrics=_metrics(layers))
+
+
+def _validated(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    array = np.asarray(points, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise PointCloudError(f"points must have shape (n, 3), got {array.shape}")
+    if not np.isfinite(array).all():
+        raise PointCloudError("points contain NaN or infinite values")
+    if len(array) < 2:
+        raise PointCloudError(f"slicing needs at least two points, got {len(array)}")
+    return array
+
+
+def _slice_layer(
+    index: int, height: float, slab: NDArray[np.float64], params: ResolvedParameters
+) -> Layer:
+    projected = project_slab(slab, height, method=params.method, column_radius=params.column_radius)
+    closed_rings, class_sizes, open_contours = [], [], []
+    if len(projected):
+        labels = classify_points(projected, cluster_distance=params.cluster_distance)
+        order = np.argsort(labels, kind="stable")
+        bounds = np.flatnonzero(np.diff(labels[order])) + 1
+        for members in np.split(order, bounds):
+            traced = trace_contour(
+                projected[members],
+                neighbors=params.neighbors,
+                max_step=params.cluster_distance,
+                stop_distance=params.stop_distance,
+            )
+            if traced.closed:
+                closed_rings.append(traced.points)
+                class_sizes.append(len(members))
+            else:
+                open_contours.append(
+                    Contour(_frozen(traced.points), False, False, 0.0, len(members), traced.reason)
+                )
+    oriented, holes = nest_rings(closed_rings)
+    contours = [
+        Contour(_frozen(ring), True, hole, signed_area(ring), size)
+        for ring, hole, size in zip(oriented, holes, class_sizes, strict=True)
+    ]
+    contours.extend(open_contours)
+    return Layer(index, height, len(slab), tuple(contours), _layer_error(slab, contours))
+
+
+def _layer_error(slab: NDArray[np.float64], contours: list[Contour]) -> LayerError:
+    if len(slab) == 0:
+        return LayerError(0.0, 0.0)
+    starts, ends = contour_segments([c.points for c in contours], [c.closed for c in contours])
+    if len(starts) == 0:
+        return LayerError(None, None)
+    d = distances_to_segments(np.ascontiguousarray(slab[:, :2]), starts, ends)
+    total = float(d.sum())
+    return LayerError(total / len(slab), total)
+
+
+def _metrics(layers: list[Layer]) -> SliceMetrics:
+    scored = [layer for layer in layers if layer.error.sum is not None]
+    cumulative = float(sum(layer.error.sum or 0.0 for layer in scored))
+    points = sum(layer.points for layer in scored)
+    return SliceMetrics(
+        layers=len(layers),
+        contours=sum(len(layer.contours) for layer in layers),
+        cumulative_error=cumulative,
+        mean_error=cumulative / points if points else 0.0,
+        unscored_layers=len(layers) - len(scored),
+    )
+
+
+def _frozen(array: NDArray[np.float64]) -> NDArray[np.float64]:
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+__all__ = ["ParameterError", "Progress", "slice_point_cloud"]

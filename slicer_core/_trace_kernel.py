@@ -1,0 +1,237 @@
+"""The numba kernel of the minimum-angle contour walk (Algorithm 1 with safeguards)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+CLOSED = 0
+STALLED = 1
+STEP_LIMIT = 2
+
+
+@njit(cache=True)
+def _orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+@njit(cache=True)
+def _on_segment(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> bool:
+    return min(ax, bx) <= cx <= max(ax, bx) and min(ay, by) <= cy <= max(ay, by)
+
+
+@njit(cache=True)
+def _segments_touch(pts, a, b, c, d):  # type: ignore[no-untyped-def]
+    """True when segment a-b and segment c-d share any point (indices into pts)."""
+    ax, ay = pts[a, 0], pts[a, 1]
+    bx, by = pts[b, 0], pts[b, 1]
+    cx, cy = pts[c, 0], pts[c, 1]
+    dx, dy = pts[d, 0], pts[d, 1]
+    d1 = _orient(cx, cy, dx, dy, ax, ay)
+    d2 = _orient(cx, cy, dx, dy, bx, by)
+    d3 = _orient(ax, ay, bx, by, cx, cy)
+    d4 = _orient(ax, ay, bx, by, dx, dy)
+    if ((d1 > 0 and d2 < 0) or (d1 < 0 and d2 > 0)) and (
+        (d3 > 0 and d4 < 0) or (d3 < 0 and d4 > 0)
+    ):
+        return True
+    if d1 == 0 and _on_segment(cx, cy, dx, dy, ax, ay):
+        return True
+    if d2 == 0 and _on_segment(cx, cy, dx, dy, bx, by):
+        return True
+    if d3 == 0 and _on_segment(ax, ay, bx, by, cx, cy):
+        return True
+    return d4 == 0 and _on_segment(ax, ay, bx, by, dx, dy)
+
+
+@njit(cache=True)
+def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def]
+    i0 = int((min(pts[a, 0], pts[b, 0]) - x0) / cell)
+    i1 = int((max(pts[a, 0], pts[b, 0]) - x0) / cell)
+    j0 = int((min(pts[a, 1], pts[b, 1]) - y0) / cell)
+    j1 = int((max(pts[a, 1], pts[b, 1]) - y0) / cell)
+    return max(i0, 0), min(i1, nx - 1), max(j0, 0), min(j1, ny - 1)
+
+
+@njit(cache=True)
+def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: ignore[no-untyped-def]
+    """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
+
+    Parameters
+    ----------
+    pts : (m, 2) float64, unique points
+    neighbors : (m, k_max) int64, each row's nearest other points by distance (-1 pads)
+    k_first : int, neighbours tried first (K)
+    max_step : float, longest step of the first try (r)
+    stop_distance : float, epsilon
+    cell : float, cell size of the segment grid
+
+    Returns
+    -------
+    path : (L,) int64, point indices of the ring in walking order
+    status : int, CLOSED, STALLED or STEP_LIMIT
+    """
+    m = pts.shape[0]
+    k_max = neighbors.shape[1]
+    # Seed: minimum x (ties: maximum y, so tied points lie straight ahead).
+    seed = 0
+    for i in range(1, m):
+        if pts[i, 0] < pts[seed, 0] or (pts[i, 0] == pts[seed, 0] and pts[i, 1] > pts[seed, 1]):
+            seed = i
+    x0 = pts[:, 0].min()
+    y0 = pts[:, 1].min()
+    nx = int((pts[:, 0].max() - x0) / cell) + 1
+    ny = int((pts[:, 1].max() - y0) / cell) + 1
+    head = np.full(nx * ny, -1, dtype=np.int64)
+    cap = 4 * m + 16
+    entry_next = np.empty(cap, dtype=np.int64)
+    entry_seg = np.empty(cap, dtype=np.int64)
+    n_entries = 0
+    # Segment s joins path[s] and path[s + 1]; it is alive while both are on the path.
+    seg_a = np.empty(m + 1, dtype=np.int64)
+    seg_b = np.empty(m + 1, dtype=np.int64)
+    alive = np.zeros(m + 1, dtype=np.bool_)
+    used = np.zeros(m, dtype=np.bool_)
+    path = np.empty(m, dtype=np.int64)
+    path[0] = seed
+    length = 1
+    used[seed] = True
+    left_seed = False
+    scratch_idx = np.empty(m, dtype=np.int64)
+    scratch_ang = np.empty(m, dtype=np.float64)
+    status = STEP_LIMIT
+    stop2 = stop_distance * stop_distance
+    for _ in range(3 * m + 16):
+        cur = path[length - 1]
+        if length >= 2:
+            prev_x, prev_y = pts[path[length - 2], 0], pts[path[length - 2], 1]
+        else:
+            prev_x, prev_y = pts[seed, 0], pts[seed, 1] + 1.0  # first heading is -y
+        ex = pts[cur, 0] - prev_x
+        ey = pts[cur, 1] - prev_y
+        norm = math.sqrt(ex * ex + ey * ey)
+        bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
+        chosen = -1
+        for attempt in range(3):
+            count = 0
+            if attempt < 2:
+                limit = k_first if attempt == 0 else k_max
+                for j in range(min(limit, k_max)):
+                    c = neighbors[cur, j]
+                    if c < 0:
+                        break
+                    if attempt == 0:
+                        dx = pts[c, 0] - pts[cur, 0]
+                        dy = pts[c, 1] - pts[cur, 1]
+                        if dx * dx + dy * dy > max_step * max_step:
+                            break
+                    scratch_idx[count] = c
+                    count += 1
+            else:
+                for c in range(m):
+                    if c != cur and (not used[c] or c == seed):
+                        scratch_idx[count] = c
+                        count += 1
+            for j in range(count):
+                c = scratch_idx[j]
+                vx = pts[c, 0] - pts[cur, 0]
+                vy = pts[c, 1] - pts[cur, 1]
+                angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
+                if angle < 0.0:
+                    angle += 2.0 * math.pi
+                if angle < 1e-12:
+                    angle = 2.0 * math.pi  # straight back along the last step: last resort
+                scratch_ang[j] = angle
+            order = np.argsort(scratch_ang[:count])
+            for j in order:
+                c = scratch_idx[j]
+                if c == seed:
+                    if length < 3:
+                        continue
+                elif used[c]:
+                    continue
+                crossing = False
+                i0, i1, j0, j1 = _cell_range(pts, cur, c, x0, y0, cell, nx, ny)
+                for ci in range(i0, i1 + 1):
+                    for cj in range(j0, j1 + 1):
+                        e = head[ci * ny + cj]
+                        while e >= 0:
+                            s = entry_seg[e]
+                            e = entry_next[e]
+                            if not alive[s]:
+                                continue
+                            a, b = seg_a[s], seg_b[s]
+                            if a == cur or b == cur or a == c or b == c:
+                                continue
+                            if _segments_touch(pts, cur, c, a, b):
+                                crossing = True
+                                break
+                        if crossing:
+                            break
+                    if crossing:
+                        break
+                if not crossing:
+                    chosen = c
+                    break
+            if chosen >= 0:
+                break
+        if chosen < 0:
+            if length <= 1:
+                status = STALLED
+                break
+            # Backtrack: drop the dead end (it stays used) and retry from the point before.
+            length -= 1
+            alive[length - 1] = False
+            continue
+        if chosen == seed:
+            status = CLOSED
+            break
+        s = length - 1
+        seg_a[s] = cur
+        seg_b[s] = chosen
+        alive[s] = True
+        i0, i1, j0, j1 = _cell_range(pts, cur, chosen, x0, y0, cell, nx, ny)
+        for ci in range(i0, i1 + 1):
+            for cj in range(j0, j1 + 1):
+                if n_entries == cap:
+                    cap *= 2
+                    grown_next = np.empty(cap, dtype=np.int64)
+                    grown_seg = np.empty(cap, dtype=np.int64)
+                    grown_next[:n_entries] = entry_next[:n_entries]
+                    grown_seg[:n_entries] = entry_seg[:n_entries]
+                    entry_next = grown_next
+                    entry_seg = grown_seg
+                entry_seg[n_entries] = s
+                entry_next[n_entries] = head[ci * ny + cj]
+                head[ci * ny + cj] = n_entries
+                n_entries += 1
+        path[length] = chosen
+        length += 1
+        used[chosen] = True
+        dxs = pts[chosen, 0] - pts[seed, 0]
+        dys = pts[chosen, 1] - pts[seed, 1]
+        d2 = dxs * dxs + dys * dys
+        if d2 > 4.0 * stop2:
+            left_seed = True
+        elif left_seed and length >= 3 and d2 <= stop2:
+            # Within epsilon of the seed: close if the closing edge is free.
+            status = CLOSED
+            i0, i1, j0, j1 = _cell_range(pts, chosen, seed, x0, y0, cell, nx, ny)
+            for ci in range(i0, i1 + 1):
+                for cj in range(j0, j1 + 1):
+                    e = head[ci * ny + cj]
+                    while e >= 0:
+                        s2 = entry_seg[e]
+                        e = entry_next[e]
+                        if not alive[s2]:
+                            continue
+                        a, b = seg_a[s2], seg_b[s2]
+                        if a == chosen or b == chosen or a == seed or b == seed:
+                            continue
+                        if _segments_touch(pts, chosen, seed, a, b):
+                            status = STEP_LIMIT
+            if status == CLOSED:
+                break
+    return path[:length].copy(), status

@@ -1,0 +1,87 @@
+"""The paper's accuracy metric (IV.A): xy distance from each correlated point to the contours."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+_CANDIDATES = 4
+
+
+def contour_segments(
+    rings: Sequence[NDArray[np.float64]], closed: Sequence[bool]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The segments of a layer's contours, closing edge included for closed rings.
+
+    Returns
+    -------
+    starts, ends : (s, 2) float64
+    """
+    starts, ends = [], []
+    for ring, is_closed in zip(rings, closed, strict=True):
+        if len(ring) == 0:
+            continue
+        if len(ring) == 1:
+            starts.append(ring)
+            ends.append(ring)
+            continue
+        following = np.roll(ring, -1, axis=0) if is_closed else ring[1:]
+        starts.append(ring if is_closed else ring[:-1])
+        ends.append(following)
+    if not starts:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    return np.concatenate(starts), np.concatenate(ends)
+
+
+def distances_to_segments(
+    points: NDArray[np.float64],
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Distance from each point to the nearest of the segments (formula 10).
+
+    Segments are densified into samples no farther apart than the shortest distance
+    that matters; a KD-tree over the samples names a few candidate segments per point,
+    and the exact point-to-segment distance is taken over those. The result is exact
+    whenever the nearest segment is among the candidates and never under-estimates.
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+    starts, ends : (s, 2) float64
+
+    Returns
+    -------
+    (n,) float64
+    """
+    if len(points) == 0:
+        return np.zeros(0)
+    lengths = np.linalg.norm(ends - starts, axis=1)
+    step = float(np.median(lengths[lengths > 0])) / 2 if np.any(lengths > 0) else 1.0
+    pieces = np.maximum(1, np.ceil(lengths / step)).astype(np.int64)
+    owner = np.repeat(np.arange(len(starts)), pieces + 1)
+    offsets = np.arange(len(owner)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
+    t = offsets / np.repeat(pieces, pieces + 1)
+    samples = starts[owner] + t[:, None] * (ends[owner] - starts[owner])
+    k = min(_CANDIDATES, len(samples))
+    _, nearest = cKDTree(samples).query(points, k=k)
+    nearest = nearest.reshape(len(points), k)
+    best = np.full(len(points), np.inf)
+    for column in range(k):
+        segment = owner[nearest[:, column]]
+        best = np.minimum(best, _point_segment(points, starts[segment], ends[segment]))
+    return best
+
+
+def _point_segment(
+    p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    ab = b - a
+    denom = (ab * ab).sum(axis=1)
+    t = np.where(denom > 0, ((p - a) * ab).sum(axis=1) / np.where(denom > 0, denom, 1), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    return np.asarray(np.linalg.norm(p - closest, axis=1))

@@ -1,0 +1,106 @@
+"""Compounded projection of a slab's points onto its slicing plane (paper II.A)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from slicer_core.errors import ParameterError
+
+_FIRST_K = 8
+
+
+def project_slab(
+    points: NDArray[np.float64], height: float, *, method: str, column_radius: float
+) -> NDArray[np.float64]:
+    """Project the correlated points of one slab onto the plane ``z = height``.
+
+    ``compound`` (the paper): a point whose R-column neighbourhood in the opposite
+    half-space is not empty is replaced by the intersection of the plane with the
+    virtual edge (VE) to its nearest (3D) column neighbour; otherwise it is projected
+    vertically. ``vertical`` projects every point; ``virtual-edge`` keeps VE points
+    only. A point exactly on the plane is its own projection. Exact duplicates are
+    removed (Step 5).
+
+    Parameters
+    ----------
+    points : (m, 3) float64
+        The slab's correlated points.
+    height : float
+    method : {"compound", "vertical", "virtual-edge"}
+    column_radius : float
+        ``R`` of DEF.2, in the plane.
+
+    Returns
+    -------
+    (k, 2) float64
+        Unique projected points, lexicographically sorted.
+    """
+    if method not in ("compound", "vertical", "virtual-edge"):
+        raise ParameterError(f"unknown projection method {method!r}")
+    if len(points) == 0:
+        return np.zeros((0, 2))
+    if method == "vertical":
+        return np.unique(points[:, :2], axis=0)
+    dz = points[:, 2] - height
+    upper = np.flatnonzero(dz > 0)
+    lower = np.flatnonzero(dz < 0)
+    projected = points[:, :2].copy()
+    has_edge = dz == 0
+    for side, other in ((upper, lower), (lower, upper)):
+        partner = _nearest_column_neighbour(points[side], points[other], column_radius)
+        found = partner >= 0
+        p = points[side[found]]
+        q = points[other[partner[found]]]
+        t = (height - p[:, 2]) / (q[:, 2] - p[:, 2])
+        projected[side[found]] = p[:, :2] + t[:, None] * (q[:, :2] - p[:, :2])
+        has_edge[side[found]] = True
+    if method == "virtual-edge":
+        projected = projected[has_edge]
+    return np.unique(projected, axis=0)
+
+
+def _nearest_column_neighbour(
+    queries: NDArray[np.float64], candidates: NDArray[np.float64], radius: float
+) -> NDArray[np.intp]:
+    """For each query, the candidate nearest in 3D among those within ``radius`` in xy.
+
+    Exact: asks the 3D tree for the k nearest, keeps the first within the column,
+    and doubles k for the queries that may still have a column neighbour further out
+    (the k-th 3D distance is below the largest possible 3D distance of one).
+
+    Returns
+    -------
+    (len(queries),) intp
+        Index into ``candidates``, or -1 where the column neighbourhood is empty.
+    """
+    result = np.full(len(queries), -1, dtype=np.intp)
+    if len(queries) == 0 or len(candidates) == 0:
+        return result
+    tree = cKDTree(candidates)
+    dz_span = float(np.ptp(np.concatenate([queries[:, 2], candidates[:, 2]])))
+    bound = float(np.hypot(radius, dz_span)) * (1 + 1e-9)
+    pending = np.arange(len(queries))
+    k = min(_FIRST_K, len(candidates))
+    r2 = radius * radius
+    while len(pending):
+        dist, idx = tree.query(queries[pending], k=k, distance_upper_bound=bound)
+        if k == 1:
+            dist, idx = dist[:, None], idx[:, None]
+        valid = idx < len(candidates)
+        safe = np.where(valid, idx, 0)
+        dxy = candidates[safe, :2] - queries[pending][:, None, :2]
+        inside = valid & ((dxy**2).sum(axis=2) <= r2)
+        any_inside = inside.any(axis=1)
+        first = np.argmax(inside, axis=1)
+        rows = np.flatnonzero(any_inside)
+        result[pending[rows]] = idx[rows, first[rows]]
+        # Unresolved queries whose k-th neighbour is still within the bound may have
+        # a column neighbour further out: ask again with a bigger k.
+        more = ~any_inside & valid[:, -1]
+        if k >= len(candidates):
+            break
+        pending = pending[more]
+        k = min(2 * k, len(candidates))
+    return result
