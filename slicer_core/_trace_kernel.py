@@ -163,7 +163,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
                             if not alive[s]:
                                 continue
                             a, b = seg_a[s], seg_b[s]
-                            if a == cur or b == cur or a == c or b == c:
+                            if a == cur or b == cur or a == c or b == c:  # noqa: SIM109 (numba)
                                 continue
                             if _segments_touch(pts, cur, c, a, b):
                                 crossing = True
@@ -228,7 +228,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
                         if not alive[s2]:
                             continue
                         a, b = seg_a[s2], seg_b[s2]
-                        if a == chosen or b == chosen or a == seed or b == seed:
+                        if a == chosen or b == chosen or a == seed or b == seed:  # noqa: SIM109
                             continue
                         if _segments_touch(pts, chosen, seed, a, b):
                             status = STEP_LIMIT
