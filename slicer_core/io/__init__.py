@@ -1,0 +1,109 @@
+"""Point-cloud input: `load_point_cloud` reads every supported format into a `PointCloud`."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import BinaryIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slicer_core.cloud import PointCloud
+from slicer_core.errors import PointCloudError
+from slicer_core.io._source import RawCloud, Source, open_source
+from slicer_core.io.detect import FORMATS, TEXT_FORMATS, detect_format
+from slicer_core.io.las import read_las
+from slicer_core.io.mesh import read_obj, read_off, read_stl
+from slicer_core.io.numpy_file import read_npy
+from slicer_core.io.pcd import read_pcd
+from slicer_core.io.ply import read_ply
+from slicer_core.io.text import read_text
+
+__all__ = ["FORMATS", "load_point_cloud"]
+
+_READERS: dict[str, Callable[[Source], RawCloud]] = {name: read_text for name in TEXT_FORMATS}
+_READERS |= {
+    "ply": read_ply,
+    "pcd": read_pcd,
+    "las": read_las,
+    "laz": read_las,
+    "obj": read_obj,
+    "off": read_off,
+    "stl": read_stl,
+    "npy": read_npy,
+}
+_CHUNK_ROWS = 1 << 20
+
+
+def _finite_rows(points: NDArray[np.float64]) -> tuple[NDArray[np.bool_], int, int]:
+    """Mask of fully finite rows, and the counts of rows with a NaN / an infinity only."""
+    keep = np.empty(len(points), dtype=np.bool_)
+    for start in range(0, len(points), _CHUNK_ROWS):  # bounded temporaries for big clouds
+        keep[start : start + _CHUNK_ROWS] = np.isfinite(points[start : start + _CHUNK_ROWS]).all(
+            axis=1
+        )
+    if keep.all():
+        return keep, 0, 0
+    nan = int(np.isnan(points[~keep]).any(axis=1).sum())
+    return keep, nan, int((~keep).sum()) - nan
+
+
+def _choose_format(source: Source, format: str | None) -> str:
+    if format is not None:
+        chosen = format.lower().lstrip(".")
+        if chosen not in FORMATS:
+            raise PointCloudError(
+                f"{source.name}: unknown format {format!r}; valid choices are {', '.join(FORMATS)}."
+            )
+        return chosen
+    detected = detect_format(source.data, source.extension)
+    if detected is None:
+        raise PointCloudError(
+            f"{source.name}: the format is not recognised from the content or the extension;"
+            f" valid choices are {', '.join(FORMATS)}."
+        )
+    return detected
+
+
+def load_point_cloud(
+    source: str | os.PathLike[str] | BinaryIO, *, format: str | None = None
+) -> PointCloud:
+    """Read a point cloud from a file or a binary stream.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or binary file object
+        A path (memory-mapped while it is read) or a stream (read from its position).
+    format : str, optional
+        Force one of `FORMATS`; by default the format is detected from the content
+        (magic bytes, header) and then from the file extension.
+
+    Returns
+    -------
+    PointCloud
+        ``points`` (n, 3) float64, n >= 1, every row finite; rows with a NaN are
+        counted in ``dropped["nan"]``, rows with an infinity in ``dropped["inf"]``, a
+        cut last line in ``dropped["truncated"]``.
+
+    Raises
+    ------
+    PointCloudError
+        When the content is not a readable cloud of the format or holds no finite point;
+        the message names the source and the problem in one sentence.
+    OSError
+        When the path cannot be opened.
+    """
+    with open_source(source) as opened:
+        chosen = _choose_format(opened, format)
+        raw = _READERS[chosen](opened)
+        name = opened.name
+    points, dropped = raw.points, dict(raw.dropped)
+    keep, nan, inf = _finite_rows(points)
+    if nan or inf:
+        points = points[keep]
+        dropped.update({reason: n for reason, n in (("nan", nan), ("inf", inf)) if n})
+    if len(points) == 0:
+        detail = f" ({nan + inf} rows with NaN or infinite coordinates)" if nan or inf else ""
+        raise PointCloudError(f"{name}: the {chosen.upper()} file holds no points{detail}.")
+    return PointCloud(points, format=chosen, name=name, dropped=dropped)

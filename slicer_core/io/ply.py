@@ -1,0 +1,203 @@
+"""PLY reader (ascii, binary little and big endian): the ``vertex`` element's x, y, z."""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slicer_core.io._source import RawCloud, Source
+from slicer_core.io.text import parse_table
+
+# Hand-written rather than plyfile/trimesh: the vertex count is checked against the bytes
+# present before anything is allocated (a header claiming 10^11 vertices fails at once),
+# binary bodies are a numpy structured view over the mapped file (10M points in well under
+# a second), and only the vertex element is read (faces and range grids are skipped).
+
+_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+_ENCODINGS = {"ascii": "", "binary_little_endian": "<", "binary_big_endian": ">"}
+_MAX_HEADER = 1 << 20
+_CHUNK_ROWS = 1 << 20
+
+
+@dataclass
+class _Property:
+    name: str
+    type: str  # numpy type code, e.g. "f4"
+    count_type: str | None = None  # numpy type of the length prefix of a list property
+
+
+@dataclass
+class _Element:
+    name: str
+    count: int
+    properties: list[_Property] = field(default_factory=list)
+
+
+@dataclass
+class _Header:
+    encoding: str  # "" for ascii, else the numpy byte-order character
+    elements: list[_Element]
+    body: int  # offset of the first byte after end_header
+
+
+def _type(source: Source, word: str) -> str:
+    if word not in _TYPES:
+        raise source.error(f"the PLY header names an unknown property type {word!r}")
+    return _TYPES[word]
+
+
+def _parse_header(source: Source) -> _Header:
+    data = source.data
+    end = data.find(b"end_header", 0, _MAX_HEADER)
+    newline = data.find(b"\n", end) if end >= 0 else -1
+    if newline < 0:
+        raise source.error("the PLY header has no end_header line")
+    lines = bytes(data[:end]).decode("latin-1").splitlines()
+    encoding: str | None = None
+    elements: list[_Element] = []
+    for line in lines[1:]:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format":
+            if len(words) != 3 or words[1] not in _ENCODINGS:
+                raise source.error(f"the PLY format line {line.strip()!r} is not valid")
+            encoding = _ENCODINGS[words[1]]
+        elif words[0] == "element":
+            if len(words) != 3 or not words[2].isdigit():
+                raise source.error(f"the PLY element line {line.strip()!r} is not valid")
+            elements.append(_Element(words[1], int(words[2])))
+        elif words[0] == "property":
+            if not elements:
+                raise source.error("the PLY header declares a property before any element")
+            if len(words) == 5 and words[1] == "list":
+                prop = _Property(words[4], _type(source, words[3]), _type(source, words[2]))
+            elif len(words) == 3:
+                prop = _Property(words[2], _type(source, words[1]))
+            else:
+                raise source.error(f"the PLY property line {line.strip()!r} is not valid")
+            elements[-1].properties.append(prop)
+        else:
+            raise source.error(f"the PLY header line {line.strip()!r} is not valid")
+    if encoding is None:
+        raise source.error("the PLY header has no format line")
+    return _Header(encoding, elements, newline + 1)
+
+
+def _xyz_columns(source: Source, vertex: _Element) -> list[int]:
+    names = [prop.name for prop in vertex.properties]
+    missing = [axis for axis in "xyz" if axis not in names]
+    if missing:
+        raise source.error(f"the PLY vertex element has no {' '.join(missing)} property")
+    return [names.index(axis) for axis in "xyz"]
+
+
+def _skip_binary(source: Source, offset: int, element: _Element, order: str) -> int:
+    """The offset just past ``element`` in a binary body."""
+    data, remaining = source.data, len(source.data) - offset
+    if all(prop.count_type is None for prop in element.properties):
+        size = element.count * sum(np.dtype(prop.type).itemsize for prop in element.properties)
+        if size > remaining:
+            raise source.error(f"the PLY body ends inside the {element.name!r} element")
+        return offset + size
+    if element.count > remaining:  # every row holds at least one byte
+        raise source.error(f"the PLY body ends inside the {element.name!r} element")
+    for _ in range(element.count):  # list rows vary in size: walk them (rare before vertex)
+        for prop in element.properties:
+            if prop.count_type is None:
+                offset += np.dtype(prop.type).itemsize
+                continue
+            code = order + np.dtype(prop.count_type).char
+            if offset + struct.calcsize(code) > len(data):
+                raise source.error(f"the PLY body ends inside the {element.name!r} element")
+            (length,) = struct.unpack_from(code, data, offset)
+            offset += struct.calcsize(code) + int(length) * np.dtype(prop.type).itemsize
+    if offset > len(data):
+        raise source.error(f"the PLY body ends inside the {element.name!r} element")
+    return offset
+
+
+def _read_binary(
+    source: Source, header: _Header, index: int, columns: list[int]
+) -> NDArray[np.float64]:
+    offset = header.body
+    for element in header.elements[:index]:
+        offset = _skip_binary(source, offset, element, header.encoding)
+    vertex = header.elements[index]
+    if any(prop.count_type is not None for prop in vertex.properties):
+        raise source.error("the binary PLY vertex element has a list property")
+    dtype = np.dtype(
+        [(f"p{i}", header.encoding + prop.type) for i, prop in enumerate(vertex.properties)]
+    )
+    available = len(source.data) - offset
+    if vertex.count * dtype.itemsize > available:
+        raise source.error(
+            f"the PLY header declares {vertex.count} vertices ({vertex.count * dtype.itemsize}"
+            f" bytes) but only {available} bytes follow it"
+        )
+    rows = np.frombuffer(source.data, dtype=dtype, count=vertex.count, offset=offset)
+    points = np.empty((vertex.count, 3), dtype=np.float64)
+    for start in range(0, vertex.count, _CHUNK_ROWS):  # chunks: mapped pages are released
+        chunk = rows[start : start + _CHUNK_ROWS]
+        for axis, column in enumerate(columns):
+            points[start : start + len(chunk), axis] = chunk[f"p{column}"]
+        first = offset + start * dtype.itemsize
+        source.release(first, first + len(chunk) * dtype.itemsize)
+    return points
+
+
+def _read_ascii(
+    source: Source, header: _Header, index: int, columns: list[int]
+) -> NDArray[np.float64]:
+    vertex = header.elements[index]
+    lists = [i for i, prop in enumerate(vertex.properties) if prop.count_type is not None]
+    if lists and min(lists) < max(columns):
+        raise source.error("the ascii PLY vertex element has a list property before x y z")
+    available = len(source.data) - header.body
+    if vertex.count * 2 * (max(columns) + 1) > available:  # a number and a separator each
+        raise source.error(
+            f"the PLY header declares {vertex.count} vertices but only {available} bytes follow it"
+        )
+    skip = sum(element.count for element in header.elements[:index])
+    body = bytes(source.data[header.body :])
+    points = parse_table(
+        source, body, columns=columns, rows=vertex.count, skip_rows=skip, comments=None,
+        what="the PLY vertex rows",
+    )  # fmt: skip
+    if len(points) < vertex.count:
+        raise source.error(
+            f"the PLY header declares {vertex.count} vertices but only {len(points)} rows follow"
+        )
+    return points
+
+
+def read_ply(source: Source) -> RawCloud:
+    """Read the x, y, z properties of a PLY file's ``vertex`` element.
+
+    Any numeric property type and byte order; other properties and elements (faces,
+    range grids, ...) are skipped, also when they come before the vertices.
+
+    Returns
+    -------
+    RawCloud
+        ``points`` (n, 3) float64, one row per vertex as stored.
+    """
+    if not (source.data[:4] == b"ply\n" or source.data[:5] == b"ply\r\n"):
+        raise source.error("the file does not start with the PLY magic line 'ply'")
+    header = _parse_header(source)
+    names = [element.name for element in header.elements]
+    if "vertex" not in names:
+        raise source.error("the PLY header declares no vertex element")
+    index = names.index("vertex")
+    columns = _xyz_columns(source, header.elements[index])
+    if header.encoding:
+        return RawCloud(_read_binary(source, header, index, columns))
+    return RawCloud(_read_ascii(source, header, index, columns))
