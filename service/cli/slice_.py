@@ -1,17 +1,263 @@
-"""The ``slicer slice``  subcommand (being written)."""
+"""The ``slicer slice`` subcommand: read a cloud, slice it, write the result files."""
 
 from __future__ import annotations
 
 import argparse
-from typing import Any
+import contextlib
+import errno
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from slicer_core.io.detect import FORMATS
+from slicer_core.parameters import METHODS, SliceParameters
+
+_BAR_WIDTH = 30
+_PLAIN_STEPS = 4  # without a terminal, print the bar at 0, 25, 50, 75 and 100 %
 
 
 def add_parser(sub: Any) -> None:
     """Register the subcommand on the CLI's subparsers."""
-    parser: argparse.ArgumentParser = sub.add_parser("slice", help="(not yet available)")
-    parser.set_defaults(run=run)
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "slice",
+        help="slice a point cloud into layers of contours",
+        description="Slice a point cloud into per-layer contours and write the result JSON "
+        "(schema slicer-result/1). Geometric options default to values derived from the "
+        "point spacing and the layer thickness; the values used are in the result.",
+    )
+    parser.add_argument("file", metavar="FILE", help="the point cloud (PLY, PCD, XYZ/CSV, ...)")
+    parser.add_argument(
+        "-o", "--output", required=True, type=Path, metavar="RESULT.json", help="result JSON"
+    )
+    count = parser.add_mutually_exclusive_group()
+    count.add_argument(
+        "--layers", type=int, metavar="N", help="N equal slabs between lowest and highest point"
+    )
+    count.add_argument(
+        "--layer-thickness", type=float, metavar="T", help="slab thickness along the build axis"
+    )
+    parser.add_argument(
+        "--method", choices=METHODS, default="compound", help="projection (default: compound)"
+    )
+    parser.add_argument("--column-radius", type=float, metavar="R", help="R-column radius R")
+    parser.add_argument(
+        "--cluster-distance", type=float, metavar="r", help="class-splitting distance r"
+    )
+    parser.add_argument(
+        "--neighbors", type=int, metavar="K", help="neighbours searched per contour step"
+    )
+    parser.add_argument(
+        "--stop-distance", type=float, metavar="EPS", help="contour stop threshold epsilon"
+    )
+    parser.add_argument(
+        "--build-direction",
+        type=_direction,
+        metavar="X,Y,Z",
+        help="build axis (default 0,0,1); write a negative one as --build-direction=-1,0,0",
+    )
+    parser.add_argument("--svg", type=Path, metavar="SHEET.svg", help="also write an SVG sheet")
+    parser.add_argument("--cli", type=Path, metavar="RESULT.cli", help="also write CLI text")
+    parser.add_argument(
+        "--format",
+        type=str.lower,
+        choices=FORMATS,
+        metavar="F",
+        help=f"input format, one of {', '.join(FORMATS)} (default: detected)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    parser.set_defaults(run=run, slice_parser=parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the subcommand."""
-    raise SystemExit("slicer: slice is not available yet")
+    """Run the subcommand; return the exit code.
+
+    Raises
+    ------
+    SlicerError
+        Bad parameters or an unreadable cloud (the CLI prints one line, exit 1).
+    OSError
+        A file that cannot be read or written (one line, exit 1).
+    """
+    from slicer_core.export import cli_text, result_to_json, source_of, svg_sheet
+    from slicer_core.io import load_point_cloud
+    from slicer_core.pipeline import slice_point_cloud
+
+    _check_outputs(args)
+    parameters = _parameters(args)
+    stderr: TextIO = sys.stderr
+
+    started = time.perf_counter()
+    cloud = load_point_cloud(args.file, format=args.format)
+    read_seconds = time.perf_counter() - started
+
+    bar = ProgressBar(stderr, enabled=not args.quiet)
+    started = time.perf_counter()
+    try:
+        result = slice_point_cloud(cloud.points, parameters, progress=bar)
+    finally:
+        bar.close()
+    slice_seconds = time.perf_counter() - started
+
+    seconds = {"read": read_seconds, "slice": slice_seconds}
+    texts = {args.output: result_to_json(result, source=source_of(cloud), seconds=seconds)}
+    if args.svg is not None:
+        texts[args.svg] = svg_sheet(result)
+    if args.cli is not None:
+        texts[args.cli] = cli_text(result)
+    for path, text in texts.items():
+        write_atomically(path, text)
+
+    if not args.quiet:
+        metrics = result.metrics
+        error = "n/a" if not math.isfinite(metrics.mean_error) else f"{metrics.mean_error:.4g}"
+        written = ", ".join(str(path) for path in texts)
+        print(
+            f"slicer: {metrics.layers} layers, {metrics.contours} contours, mean error {error} "
+            f"(read {read_seconds:.2f} s, slice {slice_seconds:.2f} s); wrote {written}",
+            file=stderr,
+        )
+    return 0
+
+
+class ProgressBar:
+    """A text progress bar for the pipeline's ``progress(layers_done, layers_total)``.
+
+    On a terminal it is redrawn in place (``\\r``); otherwise it prints a few whole
+    lines (at 0, 25, 50, 75 and 100 %), so that logs stay short.
+
+    Parameters
+    ----------
+    stream : text stream
+        Where to draw (stderr).
+    enabled : bool
+        False draws nothing.
+    """
+
+    def __init__(self, stream: TextIO, *, enabled: bool = True) -> None:
+        self._stream = stream
+        self._enabled = enabled
+        self._interactive = enabled and _is_tty(stream)
+        self._percent = -1
+        self._last_step = -1
+        self._open_line = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Report ``done`` of ``total`` layers."""
+        if not self._enabled:
+            return
+        fraction = 1.0 if total <= 0 else min(max(done / total, 0.0), 1.0)
+        filled = round(fraction * _BAR_WIDTH)
+        line = f"slicing [{'#' * filled}{'-' * (_BAR_WIDTH - filled)}] {done}/{total} layers"
+        if self._interactive:
+            percent = math.floor(100 * fraction)
+            if percent != self._percent or done == total:  # at most ~100 redraws
+                self._stream.write("\r" + line)
+                self._stream.flush()
+                self._percent = percent
+                self._open_line = True
+            return
+        step = math.floor(fraction * _PLAIN_STEPS)
+        if step > self._last_step:
+            self._last_step = step
+            self._stream.write(line + "\n")
+            self._stream.flush()
+
+    def close(self) -> None:
+        """End an in-place line so that what follows starts on a new line."""
+        if self._open_line:
+            self._stream.write("\n")
+            self._stream.flush()
+            self._open_line = False
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder.
+
+    The file appears whole or not at all: a failure (or an interrupt) removes the
+    temporary file and leaves any previous ``path`` untouched.
+
+    Raises
+    ------
+    OSError
+        Naming ``path`` when its folder is missing or not writable.
+    """
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=folder)
+    except OSError as error:
+        raise OSError(error.errno, error.strerror, str(path)) from None
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        os.chmod(temporary, 0o666 & ~_umask())
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+
+
+def _parameters(args: argparse.Namespace) -> SliceParameters:
+    """The slicing parameters asked for; raises ParameterError on an invalid value."""
+    options: dict[str, Any] = {"method": args.method}
+    for name in (
+        "layers",
+        "layer_thickness",
+        "build_direction",
+        "column_radius",
+        "cluster_distance",
+        "neighbors",
+        "stop_distance",
+    ):
+        value = getattr(args, name)
+        if value is not None:
+            options[name] = value
+    return SliceParameters(**options)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """The output paths, checked before any work: distinct, not the input, folders exist."""
+    parser: argparse.ArgumentParser = args.slice_parser
+    outputs = [p for p in (args.output, args.svg, args.cli) if p is not None]
+    resolved = [p.resolve() for p in outputs]
+    if len(set(resolved)) != len(resolved):
+        parser.error("-o, --svg and --cli must name different files")
+    if Path(args.file).resolve() in resolved:
+        parser.error("an output file must not be the input FILE")
+    for path in outputs:
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            raise FileNotFoundError(errno.ENOENT, "output folder does not exist", str(folder))
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "output is a folder, not a file", str(path))
+
+
+def _direction(text: str) -> tuple[float, float, float]:
+    """Parse ``X,Y,Z`` into three finite floats (argparse turns errors into exit 2)."""
+    parts = text.split(",")
+    try:
+        values = [float(part) for part in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,Z, got {text!r}")
+    return (values[0], values[1], values[2])
+
+
+def _is_tty(stream: TextIO) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
