@@ -1,4 +1,4 @@
-"""The ``slicer serve``  subcommand (being written)."""
+"""The ``slicer serve`` subcommand: the HTTP service with its embedded worker pool."""
 
 from __future__ import annotations
 
@@ -8,10 +8,32 @@ from typing import Any
 
 def add_parser(sub: Any) -> None:
     """Register the subcommand on the CLI's subparsers."""
-    parser: argparse.ArgumentParser = sub.add_parser("serve", help="(not yet available)")
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "serve",
+        help="run the HTTP service (settings from SLICER_* environment variables)",
+        description="Run the HTTP service and its worker pool; settings come from SLICER_*.",
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="port to bind (8000)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the subcommand."""
-    raise SystemExit("slicer: serve is not available yet")
+    """Start uvicorn on ``create_app(Settings())``; returns when the server stops."""
+    import uvicorn
+
+    from service.logs import configure_logging
+    from service.main import create_app
+    from service.settings import Settings
+
+    settings = Settings()
+    configure_logging(settings.log_level)
+    uvicorn.run(
+        create_app(settings),
+        host=args.host,
+        port=args.port,
+        log_config=None,
+        access_log=False,
+        timeout_graceful_shutdown=10,
+    )
+    return 0

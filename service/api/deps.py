@@ -1,0 +1,89 @@
+"""Dependencies of the routes, as ``Annotated`` aliases; everything comes from ``app.state``."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from multiprocessing.context import BaseContext
+from typing import Annotated
+
+import anyio
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from service.api.problems import ProblemError
+from service.files import Layout
+from service.metrics import Metrics
+from service.settings import Settings
+from service.store import JobStore
+from service.workers.supervisor import Supervisor
+
+
+def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_store(request: Request) -> JobStore:
+    store: JobStore = request.app.state.store
+    return store
+
+
+def get_layout(request: Request) -> Layout:
+    layout: Layout = request.app.state.layout
+    return layout
+
+
+def get_metrics(request: Request) -> Metrics:
+    metrics: Metrics = request.app.state.metrics
+    return metrics
+
+
+def get_supervisor(request: Request) -> Supervisor | None:
+    supervisor: Supervisor | None = request.app.state.supervisor
+    return supervisor
+
+
+def get_process_context(request: Request) -> BaseContext:
+    context: BaseContext = request.app.state.process_context
+    return context
+
+
+def get_inspect_limiter(request: Request) -> anyio.CapacityLimiter:
+    limiter: anyio.CapacityLimiter = request.app.state.inspect_limiter
+    return limiter
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[JobStore, Depends(get_store)]
+LayoutDep = Annotated[Layout, Depends(get_layout)]
+MetricsDep = Annotated[Metrics, Depends(get_metrics)]
+SupervisorDep = Annotated[Supervisor | None, Depends(get_supervisor)]
+ProcessContextDep = Annotated[BaseContext, Depends(get_process_context)]
+InspectLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inspect_limiter)]
+
+_bearer = HTTPBearer(auto_error=False, description="One of the keys in SLICER_API_KEYS.")
+
+
+def get_owner(
+    settings: SettingsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+) -> str:
+    """The caller's owner key: ``""`` when auth is off, else a digest of its bearer key.
+
+    401 (problem+json) when keys are configured and none, or a wrong one, is given.
+    """
+    if not settings.api_keys:
+        return ""
+    given = credentials.credentials if credentials is not None else ""
+    if not any(hmac.compare_digest(given.encode(), key.encode()) for key in settings.api_keys):
+        raise ProblemError(
+            401,
+            "send Authorization: Bearer <key> with a valid key",
+            title="Unauthorized",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    return hashlib.sha256(given.encode()).hexdigest()
+
+
+OwnerDep = Annotated[str, Depends(get_owner)]

@@ -1,0 +1,1 @@
+"""One router per resource: jobs, their results, and the operational endpoints."""

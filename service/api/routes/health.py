@@ -1,0 +1,52 @@
+"""Operational endpoints: ``/healthz`` (alive), ``/readyz`` (store and workers), ``/metrics``."""
+
+from __future__ import annotations
+
+import anyio
+from fastapi import APIRouter, Response
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+
+from service.api.deps import MetricsDep, StoreDep, SupervisorDep
+from service.api.problems import ProblemError, problem_responses
+from service.api.schemas import Health
+
+router = APIRouter(tags=["operations"])
+
+
+@router.get("/healthz", operation_id="healthz", summary="The process is alive")
+def healthz() -> Health:
+    """Always ok while the process answers."""
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    operation_id="readyz",
+    summary="The store is writable and the supervisor runs",
+    responses=problem_responses(503),
+)
+async def readyz(store: StoreDep, supervisor: SupervisorDep) -> Health:
+    """503 (problem+json naming the failed checks) unless the service can take jobs."""
+    try:
+        await anyio.to_thread.run_sync(store.check_writable)
+        writable = True
+    except Exception:
+        writable = False
+    checks = {"store": writable, "supervisor": supervisor is not None and supervisor.alive()}
+    if not all(checks.values()):
+        failed = ", ".join(name for name, ok in checks.items() if not ok)
+        raise ProblemError(503, f"not ready: {failed}", title="Service unavailable")
+    return Health(status="ok", checks=checks)
+
+
+@router.get(
+    "/metrics",
+    operation_id="metrics",
+    summary="Prometheus metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
+)
+async def metrics(registry: MetricsDep) -> Response:
+    """Jobs by status, queue depth, job seconds, upload bytes (text exposition format)."""
+    body = await anyio.to_thread.run_sync(generate_latest, registry.registry)
+    return Response(body, media_type=CONTENT_TYPE_LATEST)

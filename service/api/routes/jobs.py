@@ -1,0 +1,225 @@
+"""``/v1/jobs``: submit (streamed multipart), list, read, cancel or delete, follow events."""
+
+from __future__ import annotations
+
+import os
+import uuid
+from typing import Annotated, Any
+
+import anyio
+from fastapi import APIRouter, Header, Query, Request, Response
+from sqlalchemy.exc import IntegrityError
+
+from service.api.deps import (
+    InspectLimiterDep,
+    LayoutDep,
+    MetricsDep,
+    OwnerDep,
+    ProcessContextDep,
+    SettingsDep,
+    StoreDep,
+)
+from service.api.problems import ProblemError, problem_responses
+from service.api.routes.lookup import get_own_job
+from service.api.schemas import JobPublic, JobsPublic
+from service.api.submission import (
+    check_limits,
+    fingerprint,
+    inspect_upload,
+    parse_parameters,
+)
+from service.api.uploads import receive_upload
+from service.files import fsync_dir, safe_suffix
+from service.store import JobRecord, JobStatus
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+_UPLOAD_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file"],
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "The point cloud (PLY, PCD, XYZ/CSV, LAS/LAZ, "
+                            "OBJ/OFF/STL vertices, NPY).",
+                        },
+                        "parameters": {
+                            "type": "string",
+                            "description": "JSON text of a JobCreate object.",
+                            "contentMediaType": "application/json",
+                        },
+                    },
+                    "additionalProperties": False,
+                }
+            }
+        },
+    }
+}
+
+
+def _conflicting_key() -> ProblemError:
+    return ProblemError(
+        422,
+        "this Idempotency-Key was already used with a different file or parameters",
+        title="Idempotency-Key reused",
+    )
+
+
+def _accepted(record: JobRecord, response: Response, *, replayed: bool) -> JobPublic:
+    response.headers["Location"] = f"/v1/jobs/{record.id}"
+    if replayed:
+        response.headers["Idempotent-Replayed"] = "true"
+    return JobPublic.from_record(record)
+
+
+@router.post(
+    "",
+    operation_id="createJob",
+    status_code=202,
+    summary="Submit a cloud for slicing",
+    responses=problem_responses(400, 401, 413, 415, 422, 429),
+    openapi_extra=_UPLOAD_BODY,
+)
+async def create_job(
+    request: Request,
+    response: Response,
+    settings: SettingsDep,
+    store: StoreDep,
+    layout: LayoutDep,
+    metrics: MetricsDep,
+    owner: OwnerDep,
+    context: ProcessContextDep,
+    limiter: InspectLimiterDep,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            min_length=1,
+            max_length=200,
+            description="Retrying with the same key returns the same job.",
+        ),
+    ] = None,
+) -> JobPublic:
+    """Stream the upload to disk, check it reads, and queue a job (``202``, ``Location``)."""
+    earlier = store.find_idempotent(owner, idempotency_key) if idempotency_key else None
+    if earlier is None and store.queued_count() >= settings.max_queued:
+        raise ProblemError(
+            429,
+            f"{settings.max_queued} jobs are already queued; retry later",
+            title="Queue full",
+            headers={"Retry-After": str(settings.retry_after_s)},
+        )
+    fields = frozenset({"parameters", "test_hook"} if settings.test_hooks else {"parameters"})
+    upload = await receive_upload(
+        request, tmp_dir=layout.tmp, max_file_bytes=settings.max_upload_bytes, text_fields=fields
+    )
+    assert upload.path is not None
+    try:
+        parameters = parse_parameters(upload.fields.get("parameters"), settings)
+        hook = upload.fields.get("test_hook") or None
+        digest = fingerprint(upload.sha256, parameters, hook)
+        if earlier is not None:
+            if earlier.request_fingerprint != digest:
+                raise _conflicting_key()
+            return _accepted(earlier, response, replayed=True)
+        facts = await inspect_upload(
+            context, upload.path, parameters, timeout=settings.job_timeout_s, limiter=limiter
+        )
+        check_limits(facts, parameters, settings)
+        job_id = uuid.uuid4().hex
+        target = layout.input_path(job_id, safe_suffix(upload.filename) or f".{facts.format}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(upload.path, target)
+        await anyio.to_thread.run_sync(fsync_dir, target.parent)
+        values = {
+            "id": job_id,
+            "owner_key": owner,
+            "idempotency_key": idempotency_key,
+            "request_fingerprint": digest,
+            "parameters": parameters.model_dump_json(),
+            "test_hook": hook,
+            "input_path": layout.relative(target),
+            "input_name": upload.filename or "upload",
+            "input_format": facts.format,
+            "input_points": facts.points,
+            "input_dropped": facts.dropped,
+            "input_bytes": upload.size,
+            "input_sha256": upload.sha256,
+        }
+        if idempotency_key is None:
+            record, created = store.create(**values), True
+        else:
+            try:
+                record, created = store.create_idempotent(**values)
+            except IntegrityError:
+                raise _conflicting_key() from None
+        if not created:
+            layout.remove_job(job_id)
+            if record.request_fingerprint != digest:
+                raise _conflicting_key()
+            return _accepted(record, response, replayed=True)
+        metrics.upload_bytes.inc(upload.size)
+        return _accepted(record, response, replayed=False)
+    finally:
+        upload.path.unlink(missing_ok=True)
+
+
+@router.get(
+    "",
+    operation_id="listJobs",
+    summary="List jobs, newest first",
+    responses=problem_responses(401, 422),
+)
+def list_jobs(
+    store: StoreDep,
+    owner: OwnerDep,
+    limit: Annotated[int, Query(ge=1, le=100, description="Page size.")] = 20,
+    offset: Annotated[int, Query(ge=0, le=1_000_000, description="Jobs to skip.")] = 0,
+    status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
+) -> JobsPublic:
+    """The caller's jobs, newest first, one page at a time."""
+    records, count = store.list(owner_key=owner, limit=limit, offset=offset, status=status)
+    return JobsPublic(data=[JobPublic.from_record(r) for r in records], count=count)
+
+
+@router.get(
+    "/{job_id}",
+    operation_id="getJob",
+    summary="Read a job's status and progress",
+    responses=problem_responses(401, 404),
+)
+def get_job(job_id: str, store: StoreDep, owner: OwnerDep) -> JobPublic:
+    """Status, progress (``layers_done / layers_total``), error and timestamps."""
+    return JobPublic.from_record(get_own_job(store, owner, job_id))
+
+
+@router.delete(
+    "/{job_id}",
+    operation_id="deleteJob",
+    summary="Cancel a queued or running job; delete a finished one",
+    status_code=200,
+    response_model=JobPublic,
+    responses={
+        202: {"description": "Cancel requested; it stops at the next layer.", "model": JobPublic},
+        204: {"description": "The finished job and its files were deleted."},
+        **problem_responses(401, 404),
+    },
+)
+def delete_job(
+    job_id: str, store: StoreDep, layout: LayoutDep, owner: OwnerDep, response: Response
+) -> Any:
+    """Queued: cancelled at once (200). Running: cancel requested (202). Finished: deleted (204)."""
+    record = get_own_job(store, owner, job_id)
+    if record.status.finished:
+        store.delete(record.id)
+        layout.remove_job(record.id)
+        return Response(status_code=204)
+    updated = store.request_cancel(record.id) or record
+    if updated.status == JobStatus.RUNNING:
+        response.status_code = 202
+    return JobPublic.from_record(updated)

@@ -1,0 +1,174 @@
+"""``/v1/jobs/{id}/result…``: the finished job's JSON (gzip, ETag), SVG sheet and layers, CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import anyio
+from fastapi import APIRouter, Header, Request, Response
+from fastapi import Path as PathParam
+from fastapi.responses import FileResponse
+
+from service.api.deps import LayoutDep, OwnerDep, StoreDep
+from service.api.problems import ProblemError, problem_responses
+from service.api.routes.lookup import get_own_job
+from service.files import Layout
+from service.results import RESULT_CLI, RESULT_JSON, RESULT_JSON_GZ, RESULT_SVG, load_result
+from service.store import JobRecord, JobStatus, JobStore
+from slicer_core.export import svg_layer
+
+router = APIRouter(prefix="/jobs", tags=["results"])
+
+SVG = "image/svg+xml"
+CLI = "text/plain; charset=utf-8"
+_ERRORS = problem_responses(401, 404, 409)
+
+
+def _finished(store: JobStore, layout: Layout, owner: str, job_id: str) -> tuple[JobRecord, Path]:
+    record = get_own_job(store, owner, job_id)
+    if record.status != JobStatus.SUCCEEDED or record.result_path is None:
+        raise ProblemError(
+            409,
+            f"job {job_id} is {record.status.value}; results exist once it has succeeded",
+            title="Result not available",
+        )
+    return record, layout.absolute(record.result_path)
+
+
+def _not_modified(if_none_match: str | None, etag: str) -> bool:
+    if if_none_match is None:
+        return False
+    candidates = {tag.strip().removeprefix("W/") for tag in if_none_match.split(",")}
+    return "*" in candidates or etag in candidates
+
+
+def _file(
+    path: Path, media_type: str, etag: str, if_none_match: str | None, **headers: str
+) -> Response:
+    headers = {"ETag": etag, "Cache-Control": "private, max-age=31536000, immutable", **headers}
+    if _not_modified(if_none_match, etag):
+        return Response(status_code=304, headers=headers)
+    return FileResponse(path, media_type=media_type, headers=headers)
+
+
+def _content(media_type: str, schema: dict[str, Any]) -> dict[int | str, dict[str, Any]]:
+    return {
+        200: {"content": {media_type: {"schema": schema}}, "description": "The result."},
+        304: {"description": "Not modified (If-None-Match matched the ETag)."},
+        **_ERRORS,
+    }
+
+
+IfNoneMatch = Annotated[str | None, Header(description="An ETag from an earlier response.")]
+
+
+@router.get(
+    "/{job_id}/result",
+    operation_id="getJobResult",
+    summary="The result document (slicer-result/1 JSON)",
+    response_class=Response,
+    responses=_content("application/json", {"type": "object"}),
+)
+def get_job_result(
+    job_id: str,
+    request: Request,
+    store: StoreDep,
+    layout: LayoutDep,
+    owner: OwnerDep,
+    if_none_match: IfNoneMatch = None,
+) -> Response:
+    """The JSON of DESIGN §4; gzip-encoded when the client accepts it; ETag and 304."""
+    record, folder = _finished(store, layout, owner, job_id)
+    accepted = request.headers.get("accept-encoding", "")
+    gzip = any(
+        part.split(";")[0].strip() == "gzip" and "q=0" not in part.replace(" ", "")
+        for part in accepted.split(",")
+    )
+    if gzip:
+        return _file(
+            folder / RESULT_JSON_GZ,
+            "application/json",
+            f'"{record.result_etag}-gzip"',
+            if_none_match,
+            **{"Content-Encoding": "gzip", "Vary": "Accept-Encoding"},
+        )
+    return _file(
+        folder / RESULT_JSON,
+        "application/json",
+        f'"{record.result_etag}"',
+        if_none_match,
+        Vary="Accept-Encoding",
+    )
+
+
+@router.get(
+    "/{job_id}/result.svg",
+    operation_id="getJobResultSvg",
+    summary="Every layer on one SVG sheet",
+    response_class=Response,
+    responses=_content(SVG, {"type": "string"}),
+)
+def get_job_result_svg(
+    job_id: str,
+    store: StoreDep,
+    layout: LayoutDep,
+    owner: OwnerDep,
+    if_none_match: IfNoneMatch = None,
+) -> Response:
+    """The contact sheet of all layers."""
+    record, folder = _finished(store, layout, owner, job_id)
+    return _file(folder / RESULT_SVG, SVG, f'"{record.result_etag}-svg"', if_none_match)
+
+
+@router.get(
+    "/{job_id}/result.cli",
+    operation_id="getJobResultCli",
+    summary="The contours as Common Layer Interface (ASCII CLI) text",
+    response_class=Response,
+    responses=_content("text/plain", {"type": "string"}),
+)
+def get_job_result_cli(
+    job_id: str,
+    store: StoreDep,
+    layout: LayoutDep,
+    owner: OwnerDep,
+    if_none_match: IfNoneMatch = None,
+) -> Response:
+    """ASCII CLI: outer contours counter-clockwise, holes clockwise."""
+    record, folder = _finished(store, layout, owner, job_id)
+    disposition = f'attachment; filename="{record.id}.cli"'
+    return _file(
+        folder / RESULT_CLI,
+        CLI,
+        f'"{record.result_etag}-cli"',
+        if_none_match,
+        **{"Content-Disposition": disposition},
+    )
+
+
+@router.get(
+    "/{job_id}/layers/{index}.svg",
+    operation_id="getJobLayerSvg",
+    summary="One layer as SVG",
+    response_class=Response,
+    responses=_content(SVG, {"type": "string"}),
+)
+async def get_job_layer_svg(
+    job_id: str,
+    index: Annotated[int, PathParam(ge=0, le=1_000_000, description="Layer index from 0.")],
+    store: StoreDep,
+    layout: LayoutDep,
+    owner: OwnerDep,
+) -> Response:
+    """A drawing of one layer's contours (404 when the index is beyond the last layer)."""
+    _, folder = await anyio.to_thread.run_sync(_finished, store, layout, owner, job_id)
+    result = await anyio.to_thread.run_sync(load_result, folder / RESULT_JSON)
+    if index >= len(result.layers):
+        raise ProblemError(
+            404,
+            f"layer {index} does not exist; the result has {len(result.layers)} layers",
+            title="Layer not found",
+        )
+    text = await anyio.to_thread.run_sync(svg_layer, result, index)
+    return Response(text, media_type=SVG)

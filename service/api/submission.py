@@ -1,0 +1,134 @@
+"""Check a submission before it is queued: parameters, limits, and that the cloud reads."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from multiprocessing.context import BaseContext
+from pathlib import Path
+from typing import Any
+
+import anyio
+from pydantic import ValidationError
+
+from service.api.problems import ProblemError, field_error
+from service.api.schemas import JobCreate
+from service.settings import Settings
+from service.workers.inspect import inspect_cloud
+from service.workers.supervisor import describe_exit
+from slicer_core.errors import PointCloudError
+from slicer_core.parameters import SliceParameters
+
+
+@dataclass(frozen=True)
+class CloudFacts:
+    """What the reader found in an upload."""
+
+    format: str
+    points: int
+    dropped: int
+    extent: float
+
+
+def parse_parameters(text: str | None, settings: Settings) -> JobCreate:
+    """The ``parameters`` form field as a model; 422 naming the field when invalid."""
+    if text is None or not text.strip():
+        return JobCreate()
+    try:
+        parameters = JobCreate.model_validate_json(text)
+    except ValidationError as error:
+        errors = [
+            {
+                "loc": ["body", "parameters", *item["loc"]],
+                "msg": item["msg"],
+                "type": item["type"],
+            }
+            for item in error.errors(include_url=False)
+        ]
+        detail = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in errors)
+        raise ProblemError(422, detail, title="Invalid request", errors=errors) from None
+    if parameters.layers is not None and parameters.layers > settings.max_layers:
+        raise field_error(
+            ["body", "parameters", "layers"],
+            f"{parameters.layers} exceeds max_layers={settings.max_layers}",
+        )
+    # the library's own checks (e.g. layers and layer_thickness together) -> 422 as well
+    SliceParameters(**parameters.model_dump(), max_layers=settings.max_layers)
+    return parameters
+
+
+def check_limits(facts: CloudFacts, parameters: JobCreate, settings: Settings) -> None:
+    """422 when the cloud or the layer plan is beyond the configured limits."""
+    if facts.points > settings.max_points:
+        raise field_error(
+            ["body", "file"], f"{facts.points} points exceed max_points={settings.max_points}"
+        )
+    if parameters.layer_thickness is not None:
+        planned = math.ceil(facts.extent / parameters.layer_thickness)
+        if planned > settings.max_layers:
+            raise field_error(
+                ["body", "parameters", "layer_thickness"],
+                f"{parameters.layer_thickness} would cut {planned} layers, "
+                f"more than max_layers={settings.max_layers}",
+            )
+
+
+def fingerprint(sha256: str, parameters: JobCreate, hook: str | None) -> str:
+    """A digest of what was asked: the same file and parameters give the same value."""
+    canonical = json.dumps(
+        {"file": sha256, "parameters": parameters.model_dump(mode="json"), "hook": hook},
+        sort_keys=True,
+    )
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+async def inspect_upload(
+    context: BaseContext,
+    path: Path,
+    parameters: JobCreate,
+    *,
+    timeout: float,
+    limiter: anyio.CapacityLimiter,
+) -> CloudFacts:
+    """Read the cloud in a short-lived process (the server's memory stays flat).
+
+    Raises PointCloudError (422) with the reader's message when it cannot be read.
+    """
+    reply = await anyio.to_thread.run_sync(
+        _inspect_blocking, context, path, parameters.build_direction, timeout, limiter=limiter
+    )
+    if reply[0] == "ok":
+        return CloudFacts(**reply[1])
+    _, _kind, _title, message = reply
+    raise PointCloudError(message)
+
+
+def _inspect_blocking(
+    context: BaseContext, path: Path, direction: tuple[float, float, float], timeout: float
+) -> tuple[Any, ...]:
+    receiver, sender = context.Pipe(duplex=False)
+    process = context.Process(
+        target=inspect_cloud, args=(str(path), direction, sender), name="slicer-inspect"
+    )
+    process.start()
+    sender.close()
+    try:
+        if receiver.poll(timeout):
+            try:
+                reply: tuple[Any, ...] = receiver.recv()
+                return reply
+            except EOFError:
+                pass
+        else:
+            process.kill()
+            return ("error", "PointCloudError", "", f"reading took longer than {timeout} s")
+        process.join(5)
+        return ("error", "PointCloudError", "", f"the reader {describe_exit(process.exitcode)}")
+    finally:
+        receiver.close()
+        process.join(5)
+        if process.is_alive():
+            process.kill()
+            process.join()

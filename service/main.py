@@ -1,0 +1,95 @@
+"""``create_app(settings)``: the FastAPI app, its lifespan (store, supervisor) and routers."""
+
+from __future__ import annotations
+
+import multiprocessing.forkserver
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+import anyio
+from fastapi import APIRouter, Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.utils import get_openapi
+
+from service.api.deps import get_owner
+from service.api.middleware import RequestContextMiddleware
+from service.api.problems import install_problem_handlers, problem_responses, use_problem_media_type
+from service.api.routes import events, health, jobs, results
+from service.files import Layout
+from service.metrics import Metrics
+from service.settings import Settings
+from service.store import JobStore
+from service.workers.supervisor import Supervisor, process_context
+
+API_VERSION = "1.0.0"
+
+
+def create_app(settings: Settings | None = None, *, run_workers: bool = True) -> FastAPI:
+    """Build the service. ``run_workers=False`` serves the API without a supervisor."""
+    settings = settings if settings is not None else Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        layout = Layout(settings.data_dir)
+        layout.create()
+        store = JobStore(settings.resolved_database_url)
+        metrics = Metrics(store)
+        context = process_context()
+        await anyio.to_thread.run_sync(multiprocessing.forkserver.ensure_running)
+        supervisor = None
+        if run_workers:
+            supervisor = Supervisor(settings, store, layout, on_finished=metrics.job_finished)
+            supervisor.start()
+        app.state.settings = settings
+        app.state.layout = layout
+        app.state.store = store
+        app.state.metrics = metrics
+        app.state.process_context = context
+        app.state.supervisor = supervisor
+        app.state.inspect_limiter = anyio.CapacityLimiter(max(2, settings.workers))
+        try:
+            yield
+        finally:
+            if supervisor is not None:
+                await anyio.to_thread.run_sync(supervisor.stop)
+            store.close()
+
+    app = FastAPI(
+        title="slicer",
+        version=API_VERSION,
+        summary="Slice 3D point clouds into per-layer printing contours, as jobs over HTTP.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    install_problem_handlers(app)
+    v1 = APIRouter(
+        prefix="/v1", dependencies=[Depends(get_owner)], responses=problem_responses(401)
+    )
+    for module in (jobs, events, results):
+        v1.include_router(module.router)
+    app.include_router(v1)
+    app.include_router(health.router)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "If-None-Match"],
+            expose_headers=["Location", "ETag", "Retry-After", "X-Request-ID"],
+        )
+    app.add_middleware(RequestContextMiddleware)
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = get_openapi(
+                title=app.title,
+                version=app.version,
+                summary=app.summary,
+                routes=app.routes,
+            )
+            app.openapi_schema = use_problem_media_type(schema)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+    return app

@@ -1,0 +1,66 @@
+"""Service settings from the environment (prefix ``SLICER_``), injected into ``create_app``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+GiB = 1024**3
+
+
+def _cpu_count() -> int:
+    return os.cpu_count() or 1
+
+
+class Settings(BaseSettings):
+    """Everything the service reads from its environment; tests pass an instance explicitly.
+
+    List-valued settings (``api_keys``, ``cors_origins``) are comma-separated in the
+    environment, e.g. ``SLICER_API_KEYS=key-one,key-two``.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="SLICER_", extra="ignore", frozen=True)
+
+    data_dir: Path = Field(Path("./slicer-data"), description="Database, uploads and results.")
+    database_url: str | None = Field(
+        None, description="SQLAlchemy URL of the job store; default: SQLite in data_dir."
+    )
+    max_upload_bytes: int = Field(GiB, gt=0, description="Largest accepted upload.")
+    max_points: int = Field(50_000_000, gt=0, description="Largest accepted cloud.")
+    max_layers: int = Field(10_000, gt=0, description="Most layers a job may ask for.")
+    job_timeout_s: float = Field(3600.0, gt=0, description="Wall time of one attempt.")
+    max_attempts: int = Field(3, ge=1, description="Attempts before a dying job fails.")
+    workers: int = Field(default_factory=_cpu_count, ge=1, description="Concurrent jobs.")
+    max_queued: int = Field(1000, ge=1, description="Queued jobs before POST answers 429.")
+    api_keys: Annotated[frozenset[str], NoDecode] = Field(
+        frozenset(), description="Accepted bearer keys; empty: no authentication."
+    )
+    cors_origins: Annotated[tuple[str, ...], NoDecode] = Field(
+        (), description="Origins allowed by CORS."
+    )
+    lease_s: float = Field(30.0, gt=0, description="Lease of a running job; renewed by heartbeat.")
+    cancel_grace_s: float = Field(1.0, ge=0, description="Wait before terminating a cancelled job.")
+    poll_interval_s: float = Field(0.1, gt=0, description="Supervisor loop period.")
+    retry_after_s: int = Field(5, ge=1, description="Retry-After of a 429.")
+    test_hooks: bool = Field(
+        False, description="Honour test-only fault hooks (never in production)."
+    )
+    log_level: str = Field("INFO", description="Level of the JSON logs.")
+
+    @field_validator("api_keys", "cors_origins", mode="before")
+    @classmethod
+    def _split_commas(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [item.strip() for item in value.split(",") if item.strip()]
+        return value
+
+    @property
+    def resolved_database_url(self) -> str:
+        """The job store's URL (SQLite file ``jobs.sqlite3`` in ``data_dir`` by default)."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'jobs.sqlite3').resolve()}"

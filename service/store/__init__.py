@@ -1,0 +1,6 @@
+"""The job store: the source of truth for every job (SQLAlchemy Core; SQLite or PostgreSQL)."""
+
+from service.store.jobs import JobRecord, JobStore
+from service.store.status import JobStatus, can_transition
+
+__all__ = ["JobRecord", "JobStatus", "JobStore", "can_transition"]

@@ -1,0 +1,395 @@
+"""JobStore: every read and write of job state, each write one conditional statement."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, fields
+from typing import Any
+
+from sqlalchemy import Connection, func, insert, select, update
+from sqlalchemy.exc import IntegrityError
+
+from service.store.engine import make_engine
+from service.store.status import JobStatus, sources_of
+from service.store.tables import jobs, metadata, service_meta
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """One row of the jobs table (times are UNIX seconds)."""
+
+    id: str
+    status: JobStatus
+    owner_key: str
+    idempotency_key: str | None
+    request_fingerprint: str | None
+    parameters: str
+    test_hook: str | None
+    input_path: str
+    input_name: str
+    input_format: str
+    input_points: int
+    input_dropped: int
+    input_bytes: int
+    input_sha256: str
+    attempt: int
+    lease_owner: str | None
+    lease_expires_at: float | None
+    worker_pid: int | None
+    attempt_started_at: float | None
+    cancel_requested_at: float | None
+    layers_done: int
+    layers_total: int | None
+    error_type: str | None
+    error_title: str | None
+    error_detail: str | None
+    result_path: str | None
+    result_etag: str | None
+    seconds: float | None
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    updated_at: float
+
+    @property
+    def parameter_values(self) -> dict[str, Any]:
+        """The stored parameters as a dict."""
+        value: dict[str, Any] = json.loads(self.parameters)
+        return value
+
+    @classmethod
+    def from_row(cls, row: Any) -> JobRecord:
+        """Build a record from a result row of ``select(jobs)``."""
+        values = dict(row._mapping)
+        values["status"] = JobStatus(values["status"])
+        return cls(**values)
+
+
+_FIELDS = tuple(f.name for f in fields(JobRecord))
+
+
+class JobStore:
+    """The jobs table behind one SQLAlchemy engine (SQLite by default, PostgreSQL too).
+
+    Writes that move a job are conditional on its status (and the attempt number for
+    anything a job process does), so a stale supervisor or an orphaned process can
+    never overwrite the state of a later attempt.
+    """
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.engine = make_engine(url)
+        metadata.create_all(self.engine)
+
+    def close(self) -> None:
+        """Release the connections."""
+        self.engine.dispose()
+
+    @contextmanager
+    def _write(self) -> Iterator[Connection]:
+        with self.engine.begin() as conn:
+            yield conn
+
+    def _update(self, job_id: str, *conditions: Any, **values: Any) -> bool:
+        values.setdefault("updated_at", time.time())
+        with self._write() as conn:
+            statement = update(jobs).where(jobs.c.id == job_id, *conditions).values(**values)
+            return conn.execute(statement).rowcount == 1
+
+    # ---- reads -------------------------------------------------------------------
+
+    def get(self, job_id: str, *, owner_key: str | None = None) -> JobRecord | None:
+        """The job, or None (also when ``owner_key`` is given and differs)."""
+        statement = select(jobs).where(jobs.c.id == job_id)
+        if owner_key is not None:
+            statement = statement.where(jobs.c.owner_key == owner_key)
+        with self.engine.connect() as conn:
+            row = conn.execute(statement).first()
+        return JobRecord.from_row(row) if row is not None else None
+
+    def find_idempotent(self, owner_key: str, key: str) -> JobRecord | None:
+        """The job created earlier with this Idempotency-Key by this owner."""
+        statement = select(jobs).where(jobs.c.owner_key == owner_key, jobs.c.idempotency_key == key)
+        with self.engine.connect() as conn:
+            row = conn.execute(statement).first()
+        return JobRecord.from_row(row) if row is not None else None
+
+    def list(
+        self, *, owner_key: str, limit: int, offset: int, status: JobStatus | None = None
+    ) -> tuple[list[JobRecord], int]:
+        """A page of the owner's jobs, newest first, and the total count."""
+        where = [jobs.c.owner_key == owner_key]
+        if status is not None:
+            where.append(jobs.c.status == status.value)
+        page = (
+            select(jobs)
+            .where(*where)
+            .order_by(jobs.c.created_at.desc(), jobs.c.id.desc())
+            .limit(limit)
+            .offset(offset)
+        )
+        with self.engine.connect() as conn:
+            rows = conn.execute(page).all()
+            count = conn.execute(select(func.count()).select_from(jobs).where(*where)).scalar_one()
+        return [JobRecord.from_row(row) for row in rows], int(count)
+
+    def count_by_status(self) -> dict[JobStatus, int]:
+        """How many jobs are in each status (every status present, 0 if none)."""
+        statement = select(jobs.c.status, func.count()).group_by(jobs.c.status)
+        with self.engine.connect() as conn:
+            counts = {JobStatus(status): int(n) for status, n in conn.execute(statement)}
+        return {status: counts.get(status, 0) for status in JobStatus}
+
+    def queued_count(self) -> int:
+        """Jobs waiting for a worker."""
+        statement = select(func.count()).select_from(jobs).where(jobs.c.status == "queued")
+        with self.engine.connect() as conn:
+            return int(conn.execute(statement).scalar_one())
+
+    def running(self, *, lease_owner: str | None = None) -> list[JobRecord]:
+        """Running jobs (of one lease owner, if given)."""
+        statement = select(jobs).where(jobs.c.status == JobStatus.RUNNING.value)
+        if lease_owner is not None:
+            statement = statement.where(jobs.c.lease_owner == lease_owner)
+        with self.engine.connect() as conn:
+            return [JobRecord.from_row(row) for row in conn.execute(statement)]
+
+    def cancel_requested(self, job_id: str, attempt: int) -> bool:
+        """Whether this attempt should stop: cancel asked, or the job is no longer its own."""
+        statement = select(jobs.c.status, jobs.c.attempt, jobs.c.cancel_requested_at).where(
+            jobs.c.id == job_id
+        )
+        with self.engine.connect() as conn:
+            row = conn.execute(statement).first()
+        return (
+            row is None
+            or row.status != JobStatus.RUNNING.value
+            or row.attempt != attempt
+            or row.cancel_requested_at is not None
+        )
+
+    # ---- writes from the API -----------------------------------------------------
+
+    def create(self, **values: Any) -> JobRecord:
+        """Insert a queued job; raises ``IntegrityError`` on a reused idempotency key."""
+        now = time.time()
+        row = {
+            "status": JobStatus.QUEUED.value,
+            "attempt": 0,
+            "layers_done": 0,
+            "input_dropped": 0,
+            "owner_key": "",
+            "created_at": now,
+            "updated_at": now,
+            **values,
+        }
+        unknown = set(row) - set(_FIELDS)
+        if unknown:
+            raise TypeError(f"unknown job fields: {sorted(unknown)}")
+        with self._write() as conn:
+            conn.execute(insert(jobs).values(**row))
+        record = self.get(row["id"])
+        assert record is not None
+        return record
+
+    def create_idempotent(self, **values: Any) -> tuple[JobRecord, bool]:
+        """Insert, or return the existing job of the same (owner, key); True when created."""
+        try:
+            return self.create(**values), True
+        except IntegrityError:
+            existing = self.find_idempotent(values.get("owner_key", ""), values["idempotency_key"])
+            if existing is None:
+                raise
+            return existing, False
+
+    def request_cancel(self, job_id: str) -> JobRecord | None:
+        """Cancel a queued job at once; mark a running one for cooperative cancel."""
+        now = time.time()
+        self._update(
+            job_id,
+            jobs.c.status == JobStatus.QUEUED.value,
+            status=JobStatus.CANCELLED.value,
+            finished_at=now,
+            cancel_requested_at=now,
+        )
+        self._update(
+            job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.cancel_requested_at.is_(None),
+            cancel_requested_at=now,
+        )
+        return self.get(job_id)
+
+    def delete(self, job_id: str) -> bool:
+        """Remove a finished job's row."""
+        finished = [s.value for s in JobStatus if s.finished]
+        with self._write() as conn:
+            statement = jobs.delete().where(jobs.c.id == job_id, jobs.c.status.in_(finished))
+            return conn.execute(statement).rowcount == 1
+
+    def check_writable(self) -> None:
+        """Raise unless a write to the store commits (for /readyz)."""
+        with self._write() as conn:
+            value = str(time.time())
+            done = conn.execute(
+                update(service_meta).where(service_meta.c.key == "ready").values(value=value)
+            ).rowcount
+            if not done:
+                conn.execute(insert(service_meta).values(key="ready", value=value))
+
+    # ---- writes from the supervisor ----------------------------------------------
+
+    def claim_next(self, lease_owner: str, lease_s: float) -> JobRecord | None:
+        """Claim the oldest queued job for a new attempt, or None when none is left."""
+        for _ in range(10):
+            with self.engine.connect() as conn:
+                row = conn.execute(
+                    select(jobs.c.id, jobs.c.attempt)
+                    .where(jobs.c.status == JobStatus.QUEUED.value)
+                    .order_by(jobs.c.created_at, jobs.c.id)
+                    .limit(1)
+                ).first()
+            if row is None:
+                return None
+            now = time.time()
+            claimed = self._update(
+                row.id,
+                jobs.c.status.in_(sources_of(JobStatus.RUNNING)),
+                jobs.c.attempt == row.attempt,
+                status=JobStatus.RUNNING.value,
+                attempt=row.attempt + 1,
+                lease_owner=lease_owner,
+                lease_expires_at=now + lease_s,
+                attempt_started_at=now,
+                started_at=func.coalesce(jobs.c.started_at, now),
+                worker_pid=None,
+                layers_done=0,
+            )
+            if claimed:
+                return self.get(row.id)
+        return None
+
+    def set_worker_pid(self, job_id: str, attempt: int, pid: int) -> bool:
+        """Record the process running this attempt."""
+        return self._update(job_id, jobs.c.attempt == attempt, worker_pid=pid)
+
+    def heartbeat(self, lease_owner: str, lease_s: float) -> int:
+        """Extend the lease of every running job of this owner; the number renewed."""
+        now = time.time()
+        with self._write() as conn:
+            statement = (
+                update(jobs)
+                .where(jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner)
+                .values(lease_expires_at=now + lease_s)
+            )
+            return int(conn.execute(statement).rowcount)
+
+    def expired_leases(self) -> list[JobRecord]:
+        """Running jobs whose lease ran out (their supervisor is gone)."""
+        statement = select(jobs).where(
+            jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_expires_at < time.time()
+        )
+        with self.engine.connect() as conn:
+            return [JobRecord.from_row(row) for row in conn.execute(statement)]
+
+    def retry_or_fail(
+        self, job_id: str, attempt: int, *, max_attempts: int, error_type: str, detail: str
+    ) -> JobStatus | None:
+        """After a lost attempt: queue the job again, or fail it when attempts are used up.
+
+        Returns the new status, or None when the attempt was no longer current.
+        """
+        running = (jobs.c.status == JobStatus.RUNNING.value, jobs.c.attempt == attempt)
+        if attempt < max_attempts:
+            retried = self._update(
+                job_id,
+                *running,
+                status=JobStatus.QUEUED.value,
+                lease_owner=None,
+                lease_expires_at=None,
+                worker_pid=None,
+                error_type=error_type,
+                error_title="Attempt lost; retrying",
+                error_detail=detail,
+            )
+            return JobStatus.QUEUED if retried else None
+        failed = self.fail(
+            job_id,
+            attempt,
+            error_type=error_type,
+            title="Job process failed",
+            detail=f"{detail}; gave up after {attempt} of {max_attempts} attempts",
+        )
+        return JobStatus.FAILED if failed else None
+
+    def requeue(self, job_id: str, attempt: int) -> bool:
+        """Put a running attempt back in the queue (graceful shutdown)."""
+        return self._update(
+            job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.attempt == attempt,
+            status=JobStatus.QUEUED.value,
+            lease_owner=None,
+            lease_expires_at=None,
+            worker_pid=None,
+        )
+
+    # ---- writes from a job process (always conditional on its attempt) -----------
+
+    def progress(self, job_id: str, attempt: int, layers_done: int, layers_total: int) -> bool:
+        """Record progress; False when the attempt is no longer current."""
+        return self._update(
+            job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.attempt == attempt,
+            layers_done=layers_done,
+            layers_total=layers_total,
+        )
+
+    def succeed(
+        self, job_id: str, attempt: int, *, result_path: str, etag: str, seconds: float
+    ) -> bool:
+        """Commit this attempt's result; False (nothing written) if the attempt is stale."""
+        return self._finish(
+            job_id,
+            attempt,
+            JobStatus.SUCCEEDED,
+            result_path=result_path,
+            result_etag=etag,
+            seconds=seconds,
+            error_type=None,
+            error_title=None,
+            error_detail=None,
+        )
+
+    def fail(self, job_id: str, attempt: int, *, error_type: str, title: str, detail: str) -> bool:
+        """Fail the job from this attempt; False if the attempt is stale."""
+        return self._finish(
+            job_id,
+            attempt,
+            JobStatus.FAILED,
+            error_type=error_type,
+            error_title=title,
+            error_detail=detail,
+        )
+
+    def cancelled(self, job_id: str, attempt: int) -> bool:
+        """Mark the running attempt cancelled; False if it is stale."""
+        return self._finish(job_id, attempt, JobStatus.CANCELLED)
+
+    def _finish(self, job_id: str, attempt: int, status: JobStatus, **values: Any) -> bool:
+        now = time.time()
+        return self._update(
+            job_id,
+            jobs.c.status.in_(sources_of(status)),
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.attempt == attempt,
+            status=status.value,
+            finished_at=now,
+            lease_owner=None,
+            lease_expires_at=None,
+            **values,
+        )

@@ -1,0 +1,69 @@
+"""The ``jobs`` table, portable between SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+from sqlalchemy import (
+    Column,
+    Float,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    UniqueConstraint,
+)
+
+metadata = MetaData()
+
+# Times are UNIX seconds (float): the same comparisons and arithmetic on every backend.
+jobs = Table(
+    "jobs",
+    metadata,
+    Column("id", String(32), primary_key=True),
+    Column("status", String(16), nullable=False),
+    Column("owner_key", String(64), nullable=False, default=""),
+    Column("idempotency_key", String(200), nullable=True),
+    Column("request_fingerprint", String(64), nullable=True),
+    Column("parameters", Text, nullable=False),
+    Column("test_hook", String(64), nullable=True),
+    # input: where the upload lives and what the reader found in it
+    Column("input_path", String(500), nullable=False),
+    Column("input_name", String(255), nullable=False),
+    Column("input_format", String(16), nullable=False),
+    Column("input_points", Integer, nullable=False),
+    Column("input_dropped", Integer, nullable=False, default=0),
+    Column("input_bytes", Integer, nullable=False),
+    Column("input_sha256", String(64), nullable=False),
+    # execution
+    Column("attempt", Integer, nullable=False, default=0),
+    Column("lease_owner", String(100), nullable=True),
+    Column("lease_expires_at", Float, nullable=True),
+    Column("worker_pid", Integer, nullable=True),
+    Column("attempt_started_at", Float, nullable=True),
+    Column("cancel_requested_at", Float, nullable=True),
+    Column("layers_done", Integer, nullable=False, default=0),
+    Column("layers_total", Integer, nullable=True),
+    # outcome
+    Column("error_type", String(100), nullable=True),
+    Column("error_title", String(200), nullable=True),
+    Column("error_detail", Text, nullable=True),
+    Column("result_path", String(500), nullable=True),
+    Column("result_etag", String(64), nullable=True),
+    Column("seconds", Float, nullable=True),
+    Column("created_at", Float, nullable=False),
+    Column("started_at", Float, nullable=True),
+    Column("finished_at", Float, nullable=True),
+    Column("updated_at", Float, nullable=False),
+    UniqueConstraint("owner_key", "idempotency_key", name="uq_jobs_idempotency"),
+    Index("ix_jobs_status_created", "status", "created_at"),
+    Index("ix_jobs_owner_created", "owner_key", "created_at"),
+)
+
+# One row per check: /readyz proves the store is writable by updating it.
+service_meta = Table(
+    "service_meta",
+    metadata,
+    Column("key", String(64), primary_key=True),
+    Column("value", Text, nullable=False),
+)

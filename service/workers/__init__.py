@@ -1,0 +1,1 @@
+"""Workers: a supervisor that runs each job in its own process."""

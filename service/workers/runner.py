@@ -1,0 +1,110 @@
+"""The job process: read the cloud, slice it, write this attempt's files, commit by attempt."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from service.files import Layout
+from service.results import write_result_files
+from service.store import JobStore
+from service.workers.hooks import FaultHooks
+from slicer_core.errors import SlicerError
+from slicer_core.export import source_of
+from slicer_core.io import load_point_cloud
+from slicer_core.parameters import SliceParameters
+from slicer_core.pipeline import slice_point_cloud
+
+log = logging.getLogger("slicer.job")
+
+
+class _Stop(Exception):
+    """Raised from the progress callback to leave the pipeline between layers."""
+
+    def __init__(self, cancelled: bool) -> None:
+        super().__init__("cancelled" if cancelled else "attempt superseded")
+        self.cancelled = cancelled
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """What a job process needs (picklable: it crosses the process boundary)."""
+
+    job_id: str
+    attempt: int
+    database_url: str
+    data_dir: str
+    input_path: str
+    input_format: str
+    parameters: dict[str, Any]
+    max_layers: int
+    hooks: str | None = None
+
+
+def run_job(spec: JobSpec) -> None:
+    """Entry point of a job process; every outcome is committed conditionally on the attempt."""
+    store = JobStore(spec.database_url)
+    layout = Layout(Path(spec.data_dir))
+    folder = layout.attempt_dir(spec.job_id, spec.attempt)
+    try:
+        _run(spec, store, layout, folder)
+    except _Stop as stop:
+        shutil.rmtree(folder, ignore_errors=True)
+        if stop.cancelled:
+            store.cancelled(spec.job_id, spec.attempt)
+    except SlicerError as error:
+        shutil.rmtree(folder, ignore_errors=True)
+        store.fail(
+            spec.job_id,
+            spec.attempt,
+            error_type=type(error).__name__,
+            title=error.title,
+            detail=str(error),
+        )
+    except Exception as error:
+        shutil.rmtree(folder, ignore_errors=True)
+        traceback.print_exc()
+        store.fail(
+            spec.job_id,
+            spec.attempt,
+            error_type="InternalError",
+            title="Slicing failed",
+            detail=f"{type(error).__name__}: {error}",
+        )
+    finally:
+        store.close()
+
+
+def _run(spec: JobSpec, store: JobStore, layout: Layout, folder: Path) -> None:
+    hooks = FaultHooks.parse(spec.hooks)
+    started = time.perf_counter()
+    cloud = load_point_cloud(layout.absolute(spec.input_path), format=spec.input_format)
+    read_s = time.perf_counter() - started
+    parameters = SliceParameters(**spec.parameters, max_layers=spec.max_layers)
+
+    def progress(layers_done: int, layers_total: int) -> None:
+        hooks.on_layer(spec.attempt, layers_done)
+        if not store.progress(spec.job_id, spec.attempt, layers_done, layers_total):
+            raise _Stop(cancelled=False)
+        if store.cancel_requested(spec.job_id, spec.attempt):
+            raise _Stop(cancelled=True)
+
+    result = slice_point_cloud(cloud.points, parameters, progress=progress)
+    slice_s = time.perf_counter() - started - read_s
+    etag = write_result_files(
+        folder, result, source=source_of(cloud), seconds={"read": read_s, "slice": slice_s}
+    )
+    committed = store.succeed(
+        spec.job_id,
+        spec.attempt,
+        result_path=layout.relative(folder),
+        etag=etag,
+        seconds=time.perf_counter() - started,
+    )
+    if not committed:  # a later attempt owns the job now: leave its files alone
+        shutil.rmtree(folder, ignore_errors=True)

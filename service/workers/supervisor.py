@@ -1,0 +1,270 @@
+"""The supervisor: claims queued jobs and runs each in its own process, with lease and limits."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from multiprocessing.context import BaseContext
+from multiprocessing.process import BaseProcess
+
+from service.files import Layout
+from service.settings import Settings
+from service.store import JobRecord, JobStatus, JobStore
+from service.workers.runner import JobSpec, run_job
+
+log = logging.getLogger("slicer.supervisor")
+
+PRELOAD = ["service.workers.runner", "service.workers.inspect", "service.workers.warmup"]
+
+
+def process_context() -> BaseContext:
+    """The multiprocessing context of job processes: forkserver, modules preloaded."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOAD)
+    return context
+
+
+def describe_exit(exitcode: int | None) -> str:
+    """``killed by SIGKILL`` / ``exited with status 3``, for error details."""
+    if exitcode is None:
+        return "did not exit"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exited with status {exitcode} without committing"
+
+
+@dataclass
+class _Attempt:
+    """A job process this supervisor started."""
+
+    job_id: str
+    attempt: int
+    process: BaseProcess
+    started: float = field(default_factory=time.monotonic)
+    stopping: str | None = None  # "cancel" or "timeout" once the supervisor intervenes
+    terminate_at: float | None = None
+    kill_at: float | None = None
+
+
+class Supervisor:
+    """Runs up to ``settings.workers`` jobs at once, each in a fresh process.
+
+    The store is the source of truth: a job is claimed by a conditional update, its
+    lease is renewed by ``heartbeat`` while this supervisor lives, and jobs whose
+    supervisor died are retried once their lease has expired.
+    """
+
+    def __init__(
+        self,
+        settings: Settings,
+        store: JobStore,
+        layout: Layout,
+        *,
+        on_finished: Callable[[JobRecord], None] | None = None,
+    ) -> None:
+        self.settings = settings
+        self.store = store
+        self.layout = layout
+        self.on_finished = on_finished
+        self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self._context = process_context()
+        self._attempts: dict[str, _Attempt] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_heartbeat = 0.0
+        self.last_tick = 0.0
+
+    # ---- lifetime ----------------------------------------------------------------
+
+    def start(self) -> None:
+        """Run the loop in a background thread."""
+        self._thread = threading.Thread(target=self._loop, name="slicer-supervisor", daemon=True)
+        self._thread.start()
+
+    def stop(self, *, timeout: float = 5.0) -> None:
+        """Stop the loop, end running job processes and queue their jobs again."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        for attempt in list(self._attempts.values()):
+            attempt.process.terminate()
+        for attempt in list(self._attempts.values()):
+            attempt.process.join(timeout)
+            if attempt.process.is_alive():
+                attempt.process.kill()
+                attempt.process.join(timeout)
+            self.store.requeue(attempt.job_id, attempt.attempt)
+        self._attempts.clear()
+
+    def alive(self) -> bool:
+        """Whether the loop is running and has ticked recently."""
+        recent = time.monotonic() - self.last_tick < max(5.0, 20 * self.settings.poll_interval_s)
+        return self._thread is not None and self._thread.is_alive() and recent
+
+    def run_burst(self, *, timeout: float = 60.0) -> None:
+        """Process the queue until it is empty and no job runs, then return (for tests)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.tick()
+            if not self._attempts and self.store.queued_count() == 0:
+                return
+            time.sleep(self.settings.poll_interval_s)
+        raise TimeoutError(f"burst did not drain the queue within {timeout} s")
+
+    @property
+    def active(self) -> int:
+        """Job processes currently running."""
+        return len(self._attempts)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.tick()
+            except Exception:  # keep supervising; the store may be briefly unavailable
+                log.exception("supervisor tick failed")
+            self._stop.wait(self.settings.poll_interval_s)
+
+    # ---- one round ---------------------------------------------------------------
+
+    def tick(self) -> None:
+        """Reap, enforce cancel and timeout, renew leases, recover, then fill free slots."""
+        self.last_tick = time.monotonic()
+        self._reap()
+        self._enforce()
+        now = time.monotonic()
+        if now - self._last_heartbeat >= self.settings.lease_s / 3:
+            self._last_heartbeat = now
+            self.store.heartbeat(self.owner, self.settings.lease_s)
+            self._recover_expired()
+        self._fill()
+
+    def _reap(self) -> None:
+        for job_id, attempt in list(self._attempts.items()):
+            if attempt.process.is_alive():
+                continue
+            attempt.process.join()
+            del self._attempts[job_id]
+            self._settle(attempt)
+            record = self.store.get(job_id)
+            if record is not None and record.status.finished and self.on_finished:
+                self.on_finished(record)
+
+    def _settle(self, attempt: _Attempt) -> None:
+        """Decide the fate of a job whose process has ended without committing."""
+        record = self.store.get(attempt.job_id)
+        if record is None or record.status != JobStatus.RUNNING:
+            return
+        if record.attempt != attempt.attempt:
+            return
+        if attempt.stopping == "cancel":
+            self.store.cancelled(attempt.job_id, attempt.attempt)
+        elif attempt.stopping == "timeout":
+            self.store.fail(
+                attempt.job_id,
+                attempt.attempt,
+                error_type="Timeout",
+                title="Job timed out",
+                detail=f"the attempt ran longer than job_timeout_s={self.settings.job_timeout_s}",
+            )
+        else:
+            reason = f"the job process {describe_exit(attempt.process.exitcode)}"
+            status = self.store.retry_or_fail(
+                attempt.job_id,
+                attempt.attempt,
+                max_attempts=self.settings.max_attempts,
+                error_type="ProcessDied",
+                detail=f"{reason} on attempt {attempt.attempt}",
+            )
+            log.warning(
+                "job process died",
+                extra={"job_id": attempt.job_id, "attempt": attempt.attempt, "then": status},
+            )
+
+    def _enforce(self) -> None:
+        if not self._attempts:
+            return
+        now = time.monotonic()
+        cancel_asked = {
+            record.id
+            for record in self.store.running(lease_owner=self.owner)
+            if record.cancel_requested_at is not None
+        }
+        grace = self.settings.cancel_grace_s
+        for attempt in self._attempts.values():
+            if attempt.stopping is None and attempt.job_id in cancel_asked:
+                attempt.stopping, attempt.terminate_at = "cancel", now + grace
+            elif attempt.stopping is None and now - attempt.started > self.settings.job_timeout_s:
+                attempt.stopping, attempt.terminate_at = "timeout", now
+            if attempt.terminate_at is not None and now >= attempt.terminate_at:
+                attempt.process.terminate()
+                attempt.terminate_at, attempt.kill_at = None, now + max(grace, 1.0)
+            elif attempt.kill_at is not None and now >= attempt.kill_at:
+                attempt.process.kill()
+                attempt.kill_at = None
+
+    def _recover_expired(self) -> None:
+        for record in self.store.expired_leases():
+            if record.id in self._attempts:
+                continue  # ours: the heartbeat just lagged
+            status = self.store.retry_or_fail(
+                record.id,
+                record.attempt,
+                max_attempts=self.settings.max_attempts,
+                error_type="LeaseExpired",
+                detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
+            )
+            log.warning("recovered a job with an expired lease", extra={"job_id": record.id})
+            if status == JobStatus.FAILED and self.on_finished:
+                failed = self.store.get(record.id)
+                if failed is not None:
+                    self.on_finished(failed)
+
+    def _fill(self) -> None:
+        while len(self._attempts) < self.settings.workers and not self._stop.is_set():
+            record = self.store.claim_next(self.owner, self.settings.lease_s)
+            if record is None:
+                return
+            self._launch(record)
+
+    def _launch(self, record: JobRecord) -> None:
+        spec = JobSpec(
+            job_id=record.id,
+            attempt=record.attempt,
+            database_url=self.store.url,
+            data_dir=str(self.layout.root),
+            input_path=record.input_path,
+            input_format=record.input_format,
+            parameters=record.parameter_values,
+            max_layers=self.settings.max_layers,
+            hooks=record.test_hook if self.settings.test_hooks else None,
+        )
+        process = self._context.Process(
+            target=run_job, args=(spec,), name=f"slicer-job-{record.id}", daemon=True
+        )
+        try:
+            process.start()
+        except Exception as error:
+            log.exception("could not start a job process")
+            self.store.fail(
+                record.id,
+                record.attempt,
+                error_type="InternalError",
+                title="Could not start the job process",
+                detail=str(error),
+            )
+            return
+        assert process.pid is not None
+        self.store.set_worker_pid(record.id, record.attempt, process.pid)
+        self._attempts[record.id] = _Attempt(record.id, record.attempt, process)
+        log.info("job started", extra={"job_id": record.id, "attempt": record.attempt})

@@ -1,0 +1,128 @@
+"""Fixtures of the service tests: a live uvicorn server on a free port, synthetic clouds."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+import uvicorn
+
+from service.main import create_app
+from service.settings import Settings
+
+FINISHED = {"succeeded", "failed", "cancelled"}
+
+
+def cylinder(path: Path, *, points: int = 3000, seed: int = 0) -> Path:
+    """A seeded cylinder surface (radius 1, height 1) written as XYZ text."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(0.0, 2.0 * np.pi, points)
+    cloud = np.column_stack([np.cos(angles), np.sin(angles), rng.uniform(0.0, 1.0, points)])
+    np.savetxt(path, cloud, fmt="%.6f")
+    return path
+
+
+def test_settings(data_dir: Path, **overrides: Any) -> Settings:
+    """Settings for a test server: fast polling, short leases, test hooks on."""
+    values: dict[str, Any] = {
+        "data_dir": data_dir,
+        "workers": 2,
+        "poll_interval_s": 0.05,
+        "lease_s": 2.0,
+        "cancel_grace_s": 0.5,
+        "test_hooks": True,
+        **overrides,
+    }
+    return Settings(**values)
+
+
+@dataclass
+class Live:
+    """A running server and a client bound to it."""
+
+    url: str
+    settings: Settings
+    client: httpx.Client
+
+    def submit(
+        self,
+        cloud: Path,
+        parameters: str | None = '{"layers": 8}',
+        *,
+        hook: str | None = None,
+        headers: dict[str, str] | None = None,
+    ) -> httpx.Response:
+        data = {}
+        if parameters is not None:
+            data["parameters"] = parameters
+        if hook is not None:
+            data["test_hook"] = hook
+        with open(cloud, "rb") as handle:
+            return self.client.post(
+                "/v1/jobs", files={"file": (cloud.name, handle)}, data=data, headers=headers
+            )
+
+    def wait(
+        self,
+        job_id: str,
+        until: Callable[[dict[str, Any]], bool] = lambda job: job["status"] in FINISHED,
+        *,
+        timeout: float = 30.0,
+        headers: dict[str, str] | None = None,
+    ) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout
+        while True:
+            job: dict[str, Any] = self.client.get(f"/v1/jobs/{job_id}", headers=headers).json()
+            if until(job):
+                return job
+            if time.monotonic() > deadline:
+                raise AssertionError(f"job {job_id} did not get there in {timeout} s: {job}")
+            time.sleep(0.05)
+
+
+@contextmanager
+def live_server(settings: Settings, **headers: str) -> Iterator[Live]:
+    """Run ``create_app(settings)`` under uvicorn in a thread; stop it on exit."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    config = uvicorn.Config(create_app(settings), log_config=None, access_log=False, lifespan="on")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.02)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        with httpx.Client(base_url=url, timeout=30, headers=headers) as client:
+            yield Live(url, settings, client)
+    finally:
+        server.should_exit = True
+        thread.join(30)
+        sock.close()
+
+
+@pytest.fixture(scope="module")
+def cloud(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 3000-point synthetic cylinder (slices in well under a second)."""
+    return cylinder(tmp_path_factory.mktemp("clouds") / "cylinder.xyz")
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
+    """A server shared by the tests of one module (auth off)."""
+    with live_server(test_settings(tmp_path_factory.mktemp("data"))) as server:
+        yield server
