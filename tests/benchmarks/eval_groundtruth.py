@@ -85,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         parameters = SliceParameters(
             method=args.method, layers=args.layers, **parse_overrides(args.param, case.spacing)
         )
+        slice_point_cloud(case.points[:5000], SliceParameters(layers=3))  # warm numba
         started = time.perf_counter()
         result = slice_point_cloud(case.points, parameters)
         seconds = time.perf_counter() - started
