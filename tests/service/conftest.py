@@ -31,7 +31,7 @@ def cylinder(path: Path, *, points: int = 3000, seed: int = 0) -> Path:
     return path
 
 
-def test_settings(data_dir: Path, **overrides: Any) -> Settings:
+def server_settings(data_dir: Path, **overrides: Any) -> Settings:
     """Settings for a test server: fast polling, short leases, test hooks on."""
     values: dict[str, Any] = {
         "data_dir": data_dir,
@@ -124,5 +124,5 @@ def cloud(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
     """A server shared by the tests of one module (auth off)."""
-    with live_server(test_settings(tmp_path_factory.mktemp("data"))) as server:
+    with live_server(server_settings(tmp_path_factory.mktemp("data"))) as server:
         yield server

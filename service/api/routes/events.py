@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 from collections.abc import AsyncIterator
 from typing import Any
 
@@ -32,9 +33,9 @@ async def job_events(store: JobStore, job_id: str) -> AsyncIterator[ServerSentEv
         if state != last:
             last = state
             payload = {"status": job.status.value, **job.progress.model_dump()}
-            yield ServerSentEvent(data=payload, event="progress")
+            yield ServerSentEvent(data=json.dumps(payload), event="progress")
         if job.status.finished:
-            yield ServerSentEvent(data=job.model_dump(mode="json"), event="status")
+            yield ServerSentEvent(data=job.model_dump_json(), event="status")
             return
         await asyncio.sleep(POLL_S)
 
