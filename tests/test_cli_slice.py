@@ -95,10 +95,8 @@ def test_build_direction_reaches_the_result(
     capsys: pytest.CaptureFixture[str], cloud: Path, tmp_path: Path
 ) -> None:
     output = tmp_path / "result.json"
-    code, err = run_cli(
-        capsys, "slice", str(cloud), "-o", str(output), "--layers", "3", "--quiet",
-        "--build-direction=0,-2,0",
-    )  # fmt: skip
+    options = ["--layers", "3", "--quiet", "--build-direction=0,-2,0"]
+    code, err = run_cli(capsys, "slice", str(cloud), "-o", str(output), *options)
     assert code == 0, err
     assert json.loads(output.read_text())["parameters"]["build_direction"] == [0.0, -1.0, 0.0]
 
@@ -107,10 +105,8 @@ def test_svg_and_cli_files_are_written(
     capsys: pytest.CaptureFixture[str], cloud: Path, tmp_path: Path
 ) -> None:
     output, sheet, cli = tmp_path / "r.json", tmp_path / "sheet.svg", tmp_path / "r.cli"
-    code, err = run_cli(
-        capsys, "slice", str(cloud), "-o", str(output), "--layers", "3",
-        "--svg", str(sheet), "--cli", str(cli), "--quiet",
-    )  # fmt: skip
+    options = ["--layers", "3", "--svg", str(sheet), "--cli", str(cli), "--quiet"]
+    code, err = run_cli(capsys, "slice", str(cloud), "-o", str(output), *options)
     assert code == 0, err
     root = ET.fromstring(sheet.read_bytes())
     cells = root.findall("{http://www.w3.org/2000/svg}g[@class='layer']")

@@ -49,6 +49,7 @@ def cli_text(result: SliceResult) -> str:
         "$$HEADEREND",
         "$$GEOMETRYSTART",
     ]
+    coordinate = f"{{:.{decimals}f}}".format  # fixed point: CLI readers expect no exponent
     for layer in layers:
         lines.append(f"$$LAYER/{_number(float(layer.z), decimals)}")
         for contour in layer.contours:
@@ -56,7 +57,7 @@ def cli_text(result: SliceResult) -> str:
             if len(points) == 0:
                 continue
             direction, points = _oriented(contour, points)
-            coordinates = ",".join(_number(c, decimals) for c in points.ravel().tolist())
+            coordinates = ",".join(map(coordinate, points.ravel().tolist()))
             lines.append(f"$$POLYLINE/{PART_ID},{direction},{len(points)},{coordinates}")
     lines.append("$$GEOMETRYEND")
     return "\n".join(lines) + "\n"

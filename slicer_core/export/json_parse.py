@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Mapping
@@ -14,6 +15,9 @@ from slicer_core.errors import ResultFormatError
 from slicer_core.export.json_format import SCHEMA
 from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
+
+_PAIR_TYPES = {list, tuple}
+_NUMBER_TYPES = {int, float}  # exact types: bool, a subclass of int, is refused
 
 
 def result_from_json(text: str | bytes) -> SliceResult:
@@ -156,11 +160,11 @@ def _metrics(data: Mapping[str, Any]) -> SliceMetrics:
 
 def _points(value: Any, where: str) -> NDArray[np.float64]:
     items = _list(value, where)
-    if not all(
-        isinstance(pair, list)
-        and len(pair) == 2
-        and all(isinstance(c, int | float) and not isinstance(c, bool) for c in pair)
-        for pair in items
+    # type checks by C-level map() over the whole ring: a 1M-vertex result stays fast
+    if not (
+        set(map(type, items)) <= _PAIR_TYPES
+        and set(map(len, items)) <= {2}
+        and set(map(type, itertools.chain.from_iterable(items))) <= _NUMBER_TYPES
     ):
         _fail(where, "must be a list of [x, y] number pairs", items)
     points = np.array(items, dtype=np.float64).reshape(-1, 2)

@@ -176,9 +176,14 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
 
 
 def _to_svg(points: NDArray[np.float64], frame: _Frame, left: float, top: float) -> list[str]:
-    x = left + (points[:, 0] - frame.x_min) * frame.scale
-    y = top + (frame.y_max - points[:, 1]) * frame.scale
-    return [f"{a:.2f},{b:.2f}" for a, b in zip(x.tolist(), y.tolist(), strict=True)]
+    """``"x,y"`` in user units, to 0.1 unit; repeats after rounding are dropped."""
+    xy = np.empty_like(points)
+    xy[:, 0] = left + (points[:, 0] - frame.x_min) * frame.scale
+    xy[:, 1] = top + (frame.y_max - points[:, 1]) * frame.scale
+    xy = np.round(xy, 1)
+    keep = np.ones(len(xy), dtype=np.bool_)
+    keep[1:] = (xy[1:] != xy[:-1]).any(axis=1)
+    return list(map("{0[0]:.1f},{0[1]:.1f}".format, xy[keep].tolist()))
 
 
 def _scale_bar(frame: _Frame, x0: float, y0: float) -> str:

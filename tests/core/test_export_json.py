@@ -239,6 +239,16 @@ def _delete(path: tuple[Any, ...]) -> dict[str, Any]:
             id="string-coordinate",
         ),
         pytest.param(
+            _set(("layers", 0, "contours", 0, "points"), [[0, 0], [1, True]]),
+            r"\[x, y\] number pairs",
+            id="bool-coordinate",
+        ),
+        pytest.param(
+            _set(("layers", 0, "contours", 0, "points"), [[0, 0], 1.5]),
+            r"\[x, y\] number pairs",
+            id="bare-number",
+        ),
+        pytest.param(
             _set(("layers", 0, "contours", 0, "points"), [[0, 0], [1, math.inf]]),
             "finite",
             id="infinite-coordinate",

@@ -73,7 +73,7 @@ def test_all_layers_are_drawn_at_one_scale_and_the_scale_bar_matches() -> None:
     small = path_bounds(cells[1].findall("svg:path", NS)[0].attrib["d"])
     outer_scale = (outer[2] - outer[0]) / 4.0  # OUTER is 4 wide
     small_scale = (small[2] - small[0]) / 1.0  # SMALL is 1 wide
-    assert small_scale == pytest.approx(outer_scale, rel=1e-3)
+    assert small_scale == pytest.approx(outer_scale, abs=0.15)  # drawn to 0.1 unit
     bar = root.find("svg:g[@class='scale-bar']", NS)
     assert bar is not None
     label = bar.find("svg:text", NS)
@@ -84,7 +84,7 @@ def test_all_layers_are_drawn_at_one_scale_and_the_scale_bar_matches() -> None:
     line = bar.find("svg:line", NS)
     assert line is not None
     pixels = float(line.attrib["x2"]) - float(line.attrib["x1"])
-    assert pixels / length == pytest.approx(outer_scale, rel=1e-3)
+    assert pixels / length == pytest.approx(outer_scale, abs=0.15)
 
 
 def test_y_axis_points_up() -> None:
@@ -104,7 +104,7 @@ def test_single_layer_uses_the_frame_of_the_whole_result() -> None:
     assert root.find("svg:g[@class='scale-bar']", NS) is not None
     small = path_bounds(cells[0].findall("svg:path", NS)[0].attrib["d"])
     outer = path_bounds(parse(svg_layer(result, 0)).findall(".//svg:path", NS)[0].attrib["d"])
-    assert small[0] - outer[0] == pytest.approx((small[2] - small[0]) * 1.5, rel=1e-3)
+    assert small[0] - outer[0] == pytest.approx((small[2] - small[0]) * 1.5, abs=0.3)
 
 
 @pytest.mark.parametrize("index", [-1, 4, 100])
