@@ -88,11 +88,11 @@ def _run(spec: JobSpec, store: JobStore, layout: Layout, folder: Path) -> None:
     parameters = SliceParameters(**spec.parameters, max_layers=spec.max_layers)
 
     def progress(layers_done: int, layers_total: int) -> None:
-        hooks.on_layer(spec.attempt, layers_done)
         if not store.progress(spec.job_id, spec.attempt, layers_done, layers_total):
             raise _Stop(cancelled=False)
         if store.cancel_requested(spec.job_id, spec.attempt):
             raise _Stop(cancelled=True)
+        hooks.on_layer(spec.attempt, layers_done)
 
     result = slice_point_cloud(cloud.points, parameters, progress=progress)
     slice_s = time.perf_counter() - started - read_s

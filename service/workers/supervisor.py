@@ -117,7 +117,8 @@ class Supervisor:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.tick()
-            if not self._attempts and self.store.queued_count() == 0:
+            idle = not self._attempts and self.store.queued_count() == 0
+            if idle and not self.store.expired_leases():
                 return
             time.sleep(self.settings.poll_interval_s)
         raise TimeoutError(f"burst did not drain the queue within {timeout} s")
@@ -143,7 +144,7 @@ class Supervisor:
         self._reap()
         self._enforce()
         now = time.monotonic()
-        if now - self._last_heartbeat >= self.settings.lease_s / 3:
+        if now - self._last_heartbeat >= min(self.settings.lease_s / 3, 1.0):
             self._last_heartbeat = now
             self.store.heartbeat(self.owner, self.settings.lease_s)
             self._recover_expired()
