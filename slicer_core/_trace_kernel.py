@@ -56,7 +56,7 @@ def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True)
-def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: ignore[no-untyped-def]
+def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
     Parameters
@@ -67,6 +67,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
     max_step : float, longest step of the first try (r)
     stop_distance : float, epsilon
     cell : float, cell size of the segment grid
+    min_turn : float, angles below this (sharp right hairpins) are tried last
 
     Returns
     -------
@@ -99,18 +100,28 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
     length = 1
     used[seed] = True
     left_seed = False
+    # The walk may return to the seed only after reaching half the class's extent: an
+    # outer boundary passes through the extreme points, at least that far away.
+    far = 0.49 * max(pts[:, 0].max() - x0, pts[:, 1].max() - y0)
+    far2 = max(far * far, 4.0 * stop_distance * stop_distance)
     scratch_idx = np.empty(m, dtype=np.int64)
     scratch_ang = np.empty(m, dtype=np.float64)
     status = STEP_LIMIT
     stop2 = stop_distance * stop_distance
     for _ in range(3 * m + 16):
         cur = path[length - 1]
-        if length >= 2:
-            prev_x, prev_y = pts[path[length - 2], 0], pts[path[length - 2], 1]
-        else:
-            prev_x, prev_y = pts[seed, 0], pts[seed, 1] + 1.0  # first heading is -y
-        ex = pts[cur, 0] - prev_x
-        ey = pts[cur, 1] - prev_y
+        # e1 from the latest path point at least epsilon away: steps inside a clump of
+        # near-coincident points would give a meaningless frame.
+        ex, ey = 0.0, 0.0
+        back = length - 2
+        while back >= 0:
+            ex = pts[cur, 0] - pts[path[back], 0]
+            ey = pts[cur, 1] - pts[path[back], 1]
+            if ex * ex + ey * ey > stop2:
+                break
+            back -= 1
+        if back < 0:
+            ex, ey = 0.0, -1.0  # virtual previous point above the seed: first heading -y
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
         chosen = -1
@@ -141,14 +152,16 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
                 angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
                 if angle < 0.0:
                     angle += 2.0 * math.pi
-                if angle < 1e-12:
-                    angle = 2.0 * math.pi  # straight back along the last step: last resort
+                if angle < min_turn:
+                    # A sharp right hairpin walks back over ground already passed: tried
+                    # only after every other candidate.
+                    angle += 4.0 * math.pi
                 scratch_ang[j] = angle
             order = np.argsort(scratch_ang[:count])
             for j in order:
                 c = scratch_idx[j]
                 if c == seed:
-                    if length < 3:
+                    if length < 3 or not left_seed:
                         continue
                 elif used[c]:
                     continue
@@ -213,7 +226,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell):  # type: igno
         dxs = pts[chosen, 0] - pts[seed, 0]
         dys = pts[chosen, 1] - pts[seed, 1]
         d2 = dxs * dxs + dys * dys
-        if d2 > 4.0 * stop2:
+        if d2 > far2:
             left_seed = True
         elif left_seed and length >= 3 and d2 <= stop2:
             # Within epsilon of the seed: close if the closing edge is free.

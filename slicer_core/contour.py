@@ -10,8 +10,12 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from slicer_core import _trace_kernel
+from slicer_core.accuracy import distances_to_segments
 
-_GROWTH = 4  # the second try looks at this many times K neighbours
+_GROWTH = 8  # the widest try looks at this many times K neighbours
+_ATTEMPTS = 4  # walks per class, K doubling each time
+_MIN_TURN = np.deg2rad(30.0)  # sharper right hairpins are tried last
+_STRAY_FRACTION = 0.01  # a ring may leave at most this share of its class outside
 
 
 @dataclass(frozen=True)
@@ -77,19 +81,42 @@ def trace_contour(
     table = np.where(idx[:, 1:] < m, idx[:, 1:], -1).astype(np.int64)
     extent = float(np.ptp(points, axis=0).max())
     cell = max(max_step, extent / 2048.0, 1e-12)
-    path, status = _trace_kernel.trace(
-        points, table, int(min(neighbors, k_max)), float(max_step), float(stop_distance), cell
-    )
-    ring = points[path]
-    if status == _trace_kernel.CLOSED and len(ring) >= 3:
-        if shapely.LinearRing(ring).is_simple and _signed_area(ring) != 0.0:
-            return TracedRing(ring, True, None)
-        return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
+    k = int(min(neighbors, k_max))
+    attempt = TracedRing(points[:0], False, "not traced")
+    for _ in range(_ATTEMPTS):
+        path, status = _trace_kernel.trace(
+            points, table, k, float(max_step), float(stop_distance), cell, _MIN_TURN
+        )
+        attempt = _judge(points, points[path], status, max_step)
+        if attempt.closed or k >= k_max:
+            return attempt
+        k = min(k_max, 2 * k)  # a wrong ring or a stall: look wider and walk again
+    return attempt
+
+
+def _judge(
+    points: NDArray[np.float64], ring: NDArray[np.float64], status: int, max_step: float
+) -> TracedRing:
+    """Accept a closed walk only if it is a simple ring that encloses its class."""
     if status == _trace_kernel.STALLED:
         return TracedRing(ring, False, "the walk found no admissible next point")
-    if status == _trace_kernel.CLOSED:
+    if status != _trace_kernel.CLOSED:
+        return TracedRing(ring, False, "the walk did not return to its seed within the step limit")
+    if len(ring) < 3 or _signed_area(ring) == 0.0:
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
-    return TracedRing(ring, False, "the walk did not return to its seed within the step limit")
+    if not shapely.LinearRing(ring).is_simple:
+        return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
+    polygon = shapely.Polygon(ring)
+    outside = ~shapely.contains_xy(polygon, points[:, 0], points[:, 1])
+    if outside.any():
+        starts, ends = ring, np.roll(ring, -1, axis=0)
+        far = distances_to_segments(points[outside], starts, ends) > max_step
+        stray = int(far.sum())
+        if stray > _STRAY_FRACTION * len(points):
+            return TracedRing(
+                ring, False, f"the ring left {stray} of {len(points)} class points outside"
+            )
+    return TracedRing(ring, True, None)
 
 
 def _signed_area(ring: NDArray[np.float64]) -> float:

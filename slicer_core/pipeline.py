@@ -14,12 +14,15 @@ from slicer_core.contour import trace_contour
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
-from slicer_core.projection import project_slab
+from slicer_core.projection import merge_close, project_slab
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing
 from slicer_core.topology import nest_rings, signed_area
 
 Progress = Callable[[int, int], None]
+
+# Projected points closer than about this many spacings count as repeated (Step 5).
+MERGE_SPACINGS = 0.25
 
 
 def slice_point_cloud(
@@ -98,6 +101,7 @@ def _slice_layer(
     index: int, height: float, slab: NDArray[np.float64], params: ResolvedParameters
 ) -> Layer:
     projected = project_slab(slab, height, method=params.method, column_radius=params.column_radius)
+    projected = merge_close(projected, MERGE_SPACINGS * params.point_spacing)
     closed_rings, class_sizes, open_contours = [], [], []
     if len(projected):
         labels = classify_points(projected, cluster_distance=params.cluster_distance)

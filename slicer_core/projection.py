@@ -61,6 +61,32 @@ def project_slab(
     return np.unique(projected, axis=0)
 
 
+def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
+    """Merge points that share a grid cell of size ``tolerance`` into their mean.
+
+    Step 5 of the paper deletes repeated points; virtual edges of a thick slab often
+    end a hair apart near the same point, so "repeated" here means closer than about
+    ``tolerance`` (points in one cell).
+
+    Parameters
+    ----------
+    points : (k, 2) float64
+    tolerance : float
+
+    Returns
+    -------
+    (j, 2) float64, j <= k
+    """
+    if len(points) == 0 or tolerance <= 0:
+        return points
+    cells = np.floor((points - points.min(axis=0)) / tolerance).astype(np.int64)
+    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    merged = np.zeros((len(counts), 2))
+    np.add.at(merged, inverse, points)
+    return merged / counts[:, None]
+
+
 def _nearest_column_neighbour(
     queries: NDArray[np.float64], candidates: NDArray[np.float64], radius: float
 ) -> NDArray[np.intp]:
