@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from slicer_core.result import Contour, SliceResult
 
@@ -49,30 +48,52 @@ def cli_text(result: SliceResult) -> str:
         "$$HEADEREND",
         "$$GEOMETRYSTART",
     ]
-    coordinate = f"{{:.{decimals}f}}".format  # fixed point: CLI readers expect no exponent
+    contours = [c for layer in layers for c in layer.contours if len(c.points)]
+    directions, counts, coordinates = _polylines(contours)
+    pair = f",%.{decimals}f,%.{decimals}f"  # fixed point: CLI readers expect no exponent
+    written = 0
+    polyline = 0
     for layer in layers:
         lines.append(f"$$LAYER/{_number(float(layer.z), decimals)}")
-        for contour in layer.contours:
-            points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
-            if len(points) == 0:
-                continue
-            direction, points = _oriented(contour, points)
-            coordinates = ",".join(map(coordinate, points.ravel().tolist()))
-            lines.append(f"$$POLYLINE/{PART_ID},{direction},{len(points)},{coordinates}")
+        for _ in range(sum(1 for c in layer.contours if len(c.points))):
+            count = counts[polyline]
+            values = tuple(coordinates[2 * written : 2 * (written + count)])
+            head = f"$$POLYLINE/{PART_ID},{directions[polyline]},{count}"
+            lines.append(head + (pair * count) % values)
+            written += count
+            polyline += 1
     lines.append("$$GEOMETRYEND")
     return "\n".join(lines) + "\n"
 
 
-def _oriented(contour: Contour, points: NDArray[np.float64]) -> tuple[int, NDArray[np.float64]]:
-    """The direction code and the points to write (closed rings oriented and repeated)."""
-    if not contour.closed or len(points) < 3:
-        return DIR_OPEN, points
-    direction = DIR_HOLE if contour.hole else DIR_OUTER
-    x, y = points[:, 0], points[:, 1]
-    twice_area = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-    if (twice_area < 0.0) != (direction == DIR_HOLE):
-        points = points[::-1]
-    return direction, np.vstack([points, points[:1]])
+def _polylines(contours: list[Contour]) -> tuple[list[int], list[int], list[float]]:
+    """Direction code and point count of every polyline, and all coordinates flat.
+
+    Closed rings (3 points or more) are oriented as CLI wants (outer counter-clockwise,
+    holes clockwise) and repeat their first point; the work is vectorised over all
+    contours at once, so that results with many small rings stay fast.
+    """
+    if not contours:
+        return [], [], []
+    rings = [np.asarray(c.points, dtype=np.float64).reshape(-1, 2) for c in contours]
+    sizes = np.array([len(ring) for ring in rings])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    points = np.concatenate(rings)
+    following = np.arange(1, len(points) + 1)
+    following[starts + sizes - 1] = starts  # the point after the last is the first
+    cross = points[:, 0] * points[following, 1] - points[following, 0] * points[:, 1]
+    twice_area = np.add.reduceat(cross, starts)
+    closed = np.array([c.closed for c in contours]) & (sizes >= 3)
+    hole = np.array([c.hole for c in contours])
+    directions = np.where(closed, np.where(hole, DIR_HOLE, DIR_OUTER), DIR_OPEN)
+    reverse = closed & ((twice_area < 0.0) != hole)
+    counts = sizes + closed  # a closed ring repeats its first point
+    owner = np.repeat(np.arange(len(rings)), counts)
+    step = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    local = step % sizes[owner]
+    local = np.where(reverse[owner], sizes[owner] - 1 - local, local)
+    ordered = points[starts[owner] + local]
+    return directions.tolist(), counts.tolist(), ordered.ravel().tolist()
 
 
 def _decimals(result: SliceResult) -> int:

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from slicer_core.cloud import PointCloud
 from slicer_core.result import Contour, Layer, SliceResult
@@ -124,23 +125,25 @@ def _dumps(value: Any) -> str:
 
 
 def _layer(layer: Layer, where: str) -> dict[str, Any]:
+    rings = [np.asarray(c.points, dtype=np.float64).reshape(-1, 2) for c in layer.contours]
+    if rings and not np.isfinite(np.concatenate(rings)).all():  # one check a layer
+        bad = next(j for j, ring in enumerate(rings) if not np.isfinite(ring).all())
+        raise ValueError(f"{where}.contours[{bad}].points holds non-finite coordinates")
     return {
         "index": int(layer.index),
         "z": _number(layer.z, f"{where}.z"),
         "points": int(layer.points),
         "contours": [
-            _contour(contour, f"{where}.contours[{j}]") for j, contour in enumerate(layer.contours)
+            _contour(contour, ring, f"{where}.contours[{j}]")
+            for j, (contour, ring) in enumerate(zip(layer.contours, rings, strict=True))
         ],
         "error": {"mean": _optional(layer.error.mean), "sum": _optional(layer.error.sum)},
     }
 
 
-def _contour(contour: Contour, where: str) -> dict[str, Any]:
-    points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
-    if not np.isfinite(points).all():
-        raise ValueError(f"{where}.points holds non-finite coordinates")
+def _contour(contour: Contour, ring: NDArray[np.float64], where: str) -> dict[str, Any]:
     data: dict[str, Any] = {
-        "points": points.tolist(),
+        "points": ring.tolist(),
         "closed": bool(contour.closed),
         "hole": bool(contour.hole),
         "area": _number(contour.area, f"{where}.area"),

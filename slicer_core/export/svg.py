@@ -8,10 +8,9 @@ from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
 import numpy as np
-from numpy.typing import NDArray
 
 from slicer_core.errors import ParameterError
-from slicer_core.result import Layer, SliceResult
+from slicer_core.result import Contour, Layer, SliceResult
 
 SHEET_CELL = 200.0  # side of one layer's square cell on the sheet, in SVG user units
 LAYER_CELL = 600.0  # side of the drawing of a single layer
@@ -124,9 +123,14 @@ def _document(width: float, height: float, title: str, parts: list[str]) -> str:
 
 
 def _frame(result: SliceResult, cell: float) -> _Frame:
-    rings = [c.points for layer in result.layers for c in layer.contours if len(c.points)]
+    rings = [
+        np.asarray(c.points, dtype=np.float64).reshape(-1, 2)
+        for layer in result.layers
+        for c in layer.contours
+        if len(c.points)
+    ]
     if rings:
-        stacked = np.concatenate([np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rings])
+        stacked = np.concatenate(rings)
         low, high = stacked.min(axis=0), stacked.max(axis=0)
     else:
         low, high = np.zeros(2), np.ones(2)
@@ -147,17 +151,14 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
     inner = cell - 2 * _MARGIN
     left = x0 + _MARGIN + (inner - frame.width * frame.scale) / 2
     top = y0 + _MARGIN + (inner - frame.height * frame.scale) / 2
+    contours = [c for c in layer.contours if len(c.points)]
     rings = []
     polylines = []
-    for contour in layer.contours:
-        points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
-        if len(points) == 0:
-            continue
-        xy = _to_svg(points, frame, left, top)
+    for contour, xy in zip(contours, _to_svg(contours, frame, left, top), strict=True):
         if contour.closed:
-            rings.append("M" + " L".join(xy) + " Z")
+            rings.append(f"M{xy}Z")
         else:
-            polylines.append(f'<polyline class="open" {_OPEN} points="{" ".join(xy)}"/>')
+            polylines.append(f'<polyline class="open" {_OPEN} points="{xy}"/>')
     caption = f"layer {layer.index}, z = {_label(layer.z)}"
     parts = [
         f'<g class="layer" id="layer-{layer.index}" data-z="{float(layer.z)!r}">',
@@ -175,15 +176,33 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
     return "\n".join(parts)
 
 
-def _to_svg(points: NDArray[np.float64], frame: _Frame, left: float, top: float) -> list[str]:
-    """``"x,y"`` in user units, to 0.1 unit; repeats after rounding are dropped."""
+def _to_svg(contours: list[Contour], frame: _Frame, left: float, top: float) -> list[str]:
+    """Each contour's points as ``"x,y x,y ..."`` in user units, to 0.1 unit.
+
+    Points that round onto their predecessor are dropped (the first point of a
+    contour is always kept). One vectorised pass over all contours of a layer.
+    """
+    if not contours:
+        return []
+    rings = [np.asarray(c.points, dtype=np.float64).reshape(-1, 2) for c in contours]
+    sizes = np.array([len(ring) for ring in rings])
+    points = np.concatenate(rings)
     xy = np.empty_like(points)
     xy[:, 0] = left + (points[:, 0] - frame.x_min) * frame.scale
     xy[:, 1] = top + (frame.y_max - points[:, 1]) * frame.scale
     xy = np.round(xy, 1)
     keep = np.ones(len(xy), dtype=np.bool_)
     keep[1:] = (xy[1:] != xy[:-1]).any(axis=1)
-    return list(map("{0[0]:.1f},{0[1]:.1f}".format, xy[keep].tolist()))
+    keep[np.cumsum(sizes)[:-1]] = True  # every contour's first point
+    owner = np.repeat(np.arange(len(rings)), sizes)[keep]
+    kept = np.bincount(owner, minlength=len(rings)).tolist()
+    flat = xy[keep].ravel().tolist()
+    texts = []
+    start = 0
+    for count in kept:
+        texts.append(("%.1f,%.1f " * count % tuple(flat[start : start + 2 * count])).rstrip())
+        start += 2 * count
+    return texts
 
 
 def _scale_bar(frame: _Frame, x0: float, y0: float) -> str:

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from slicer_core.export import cli_text
-from slicer_core.result import SliceResult
+from slicer_core.result import Contour, Layer, LayerError, SliceResult
 from tests.core.test_export_cases import HOLE, OPEN, OUTER, SMALL, sample_result, shoelace
+
+ERROR = LayerError(mean=None, sum=None)
 
 
 @dataclass
@@ -79,6 +81,40 @@ def test_wrongly_oriented_rings_are_written_in_the_cli_orientation() -> None:
     outer, hole = layers[0][1]
     assert shoelace(outer.points[:-1]) > 0 and outer.direction == 1
     assert shoelace(hole.points[:-1]) < 0 and hole.direction == 0
+
+
+def test_many_rings_of_every_kind_each_written_as_its_own_polyline() -> None:
+    rng = np.random.default_rng(11)
+    layers = []
+    expected = []
+    for index in range(6):
+        contours = []
+        for _ in range(int(rng.integers(0, 8))):
+            size = int(rng.integers(1, 9))
+            angle = np.sort(rng.uniform(0, 2 * np.pi, size))
+            points = np.column_stack([np.cos(angle), np.sin(angle)]) * rng.uniform(0.5, 2)
+            if rng.random() < 0.5:
+                points = points[::-1]
+            closed, hole = bool(rng.random() < 0.8), bool(rng.random() < 0.4)
+            contours.append(
+                Contour(points=points, closed=closed, hole=hole, area=0.0, class_points=size)
+            )
+            if closed and size >= 3:
+                ccw = points if shoelace(points) > 0 else points[::-1]
+                ring = ccw[::-1] if hole else ccw
+                expected.append((0 if hole else 1, np.vstack([ring, ring[:1]])))
+            else:
+                expected.append((2, points))
+        layers.append(
+            Layer(index=index, z=float(index), points=9, contours=tuple(contours), error=ERROR)
+        )
+    result = replace(sample_result(), layers=tuple(layers))
+    _, parsed = parse(cli_text(result))
+    written = [polyline for _, polylines in parsed for polyline in polylines]
+    assert len(written) == len(expected) > 10
+    for polyline, (direction, points) in zip(written, expected, strict=True):
+        assert polyline.direction == direction
+        np.testing.assert_allclose(polyline.points, points, atol=1e-9)
 
 
 def test_layers_are_written_in_increasing_height() -> None:
