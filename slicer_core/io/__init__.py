@@ -94,12 +94,14 @@ def load_point_cloud(
     OSError
         When the path cannot be opened.
     """
-    with open_source(source) as opened:
+    # errstate: converting arbitrary bytes (signalling NaNs, huge scaled integers) may
+    # raise floating-point flags; such rows are dropped and counted, never warned about
+    with open_source(source) as opened, np.errstate(all="ignore"):
         chosen = _choose_format(opened, format)
         raw = _READERS[chosen](opened)
         name = opened.name
+        keep, nan, inf = _finite_rows(raw.points)
     points, dropped = raw.points, dict(raw.dropped)
-    keep, nan, inf = _finite_rows(points)
     if nan or inf:
         points = points[keep]
         dropped.update({reason: n for reason, n in (("nan", nan), ("inf", inf)) if n})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 
@@ -23,6 +24,23 @@ def read_npy(source: Source) -> RawCloud:
         When the file is not a valid NPY file, or the array is neither (n, 3) numeric
         nor structured with numeric x, y and z fields.
     """
+    stream = io.BytesIO(source.data)
+    try:
+        # the header first: np.load would allocate a lying shape before reading the data
+        version = np.lib.format.read_magic(stream)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(stream)
+        else:
+            shape, _, dtype = np.lib.format.read_array_header_2_0(stream)
+    except Exception as error:  # a mangled header dict raises ValueError, SyntaxError, ...
+        detail = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise source.error(f"the NPY file cannot be read ({detail})") from None
+    needed = math.prod(shape) * dtype.itemsize
+    if needed > len(source.data) - stream.tell():
+        raise source.error(
+            f"the NPY header declares shape {shape} ({needed} bytes) but only"
+            f" {len(source.data) - stream.tell()} bytes follow it"
+        )
     try:
         array = np.load(io.BytesIO(source.data), allow_pickle=False)
     except (ValueError, OSError, EOFError) as error:

@@ -77,8 +77,9 @@ def _parse_header(source: Source) -> _Header:
     (height,) = _integers(source, "HEIGHT", values["HEIGHT"][:1])
     points = _integers(source, "POINTS", values.get("POINTS", [str(width * height)])[:1])[0]
     if points != width * height:
-        raise source.error(f"the PCD header declares {points} POINTS but WIDTH×HEIGHT is"
-                           f" {width}×{height}")  # fmt: skip
+        raise source.error(
+            f"the PCD header declares {points} POINTS but WIDTH×HEIGHT is {width}×{height}"
+        )
     mode = " ".join(values["DATA"]).lower()
     if mode not in ("ascii", "binary", "binary_compressed"):
         raise source.error(f"the PCD DATA kind {mode!r} is not ascii, binary or binary_compressed")
@@ -96,17 +97,21 @@ def _xyz(source: Source, header: _Header) -> list[int]:
 
 
 def _read_binary(source: Source, header: _Header, xyz: list[int]) -> NDArray[np.float64]:
-    dtype = np.dtype(
-        [(f"f{i}", kind, (count,)) for i, (kind, count) in enumerate(zip(header.types,
-                                                                          header.counts,
-                                                                          strict=True))]
-    )  # fmt: skip
+    row_size = sum(
+        np.dtype(kind).itemsize * n for kind, n in zip(header.types, header.counts, strict=True)
+    )
     available = len(source.data) - header.body
-    if header.points * dtype.itemsize > available:
+    if header.points * row_size > available:  # before numpy sees a (maybe absurd) row type
         raise source.error(
-            f"the PCD header declares {header.points} points ({header.points * dtype.itemsize}"
+            f"the PCD header declares {header.points} points ({header.points * row_size}"
             f" bytes) but only {available} bytes follow it"
         )
+    dtype = np.dtype(
+        [
+            (f"f{i}", kind, (count,))
+            for i, (kind, count) in enumerate(zip(header.types, header.counts, strict=True))
+        ]
+    )
     rows = np.frombuffer(source.data, dtype=dtype, count=header.points, offset=header.body)
     points = np.empty((header.points, 3), dtype=np.float64)
     for axis, index in enumerate(xyz):
@@ -119,9 +124,10 @@ def _read_compressed(source: Source, header: _Header, xyz: list[int]) -> NDArray
     if len(data) - offset < 8:
         raise source.error("the compressed PCD body is missing its size fields")
     compressed, expanded = struct.unpack_from("<II", data, offset)
-    sizes = [np.dtype(kind).itemsize * count for kind, count in zip(header.types,
-                                                                    header.counts,
-                                                                    strict=True)]  # fmt: skip
+    sizes = [
+        np.dtype(kind).itemsize * count
+        for kind, count in zip(header.types, header.counts, strict=True)
+    ]
     if expanded != header.points * sum(sizes):
         raise source.error(
             f"the compressed PCD body expands to {expanded} bytes, not the {header.points}"
@@ -173,9 +179,12 @@ def read_pcd(source: Source) -> RawCloud:
         )
     body = bytes(source.data[header.body :])
     points = parse_table(
-        source, body, columns=[int(c) for c in columns], rows=header.points,
+        source,
+        body,
+        columns=[int(c) for c in columns],
+        rows=header.points,
         what="the PCD rows",
-    )  # fmt: skip
+    )
     if len(points) < header.points:
         raise source.error(
             f"the PCD header declares {header.points} points but only {len(points)} rows follow"

@@ -169,9 +169,14 @@ def _read_ascii(
     skip = sum(element.count for element in header.elements[:index])
     body = bytes(source.data[header.body :])
     points = parse_table(
-        source, body, columns=columns, rows=vertex.count, skip_rows=skip, comments=None,
+        source,
+        body,
+        columns=columns,
+        rows=vertex.count,
+        skip_rows=skip,
+        comments=None,
         what="the PLY vertex rows",
-    )  # fmt: skip
+    )
     if len(points) < vertex.count:
         raise source.error(
             f"the PLY header declares {vertex.count} vertices but only {len(points)} rows follow"
