@@ -89,6 +89,7 @@ async def inspect_upload(
     path: Path,
     parameters: JobCreate,
     *,
+    display_name: str,
     timeout: float,
     limiter: anyio.CapacityLimiter,
 ) -> CloudFacts:
@@ -102,7 +103,7 @@ async def inspect_upload(
     if reply[0] == "ok":
         return CloudFacts(**reply[1])
     _, _kind, _title, message = reply
-    raise PointCloudError(message)
+    raise PointCloudError(message.replace(str(path), display_name))  # never show server paths
 
 
 def _inspect_blocking(

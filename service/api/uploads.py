@@ -15,6 +15,7 @@ from python_multipart.multipart import MultipartParser, parse_options_header
 from starlette.requests import Request
 
 from service.api.problems import ProblemError, field_error
+from service.files import safe_suffix
 
 FLUSH_BYTES = 1 << 20  # write to disk (in a thread) once this much is buffered
 MULTIPART_OVERHEAD = 1 << 20  # allowance for boundaries, headers and the text fields
@@ -77,7 +78,8 @@ class _Receiver:
             self.upload.filename = Path(
                 options.get(b"filename", b"").decode("utf-8", "replace")
             ).name[:255]
-            self.upload.path = self.tmp_dir / f"upload-{uuid.uuid4().hex}.part"
+            suffix = safe_suffix(self.upload.filename)  # readers fall back on the extension
+            self.upload.path = self.tmp_dir / f"upload-{uuid.uuid4().hex}{suffix}"
             self.handle = open(self.upload.path, "wb")  # noqa: SIM115 (closed in finish/abort)
             self._part = "file"
         elif name in self.text_fields:

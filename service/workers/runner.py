@@ -43,6 +43,7 @@ class JobSpec:
     input_format: str
     parameters: dict[str, Any]
     max_layers: int
+    input_name: str = "input"
     hooks: str | None = None
 
 
@@ -64,7 +65,7 @@ def run_job(spec: JobSpec) -> None:
             spec.attempt,
             error_type=type(error).__name__,
             title=error.title,
-            detail=str(error),
+            detail=_public(str(error), spec, layout),
         )
     except Exception as error:
         shutil.rmtree(folder, ignore_errors=True)
@@ -74,10 +75,15 @@ def run_job(spec: JobSpec) -> None:
             spec.attempt,
             error_type="InternalError",
             title="Slicing failed",
-            detail=f"{type(error).__name__}: {error}",
+            detail=_public(f"{type(error).__name__}: {error}", spec, layout),
         )
     finally:
         store.close()
+
+
+def _public(message: str, spec: JobSpec, layout: Layout) -> str:
+    """The message with the server's path of the input replaced by the uploaded name."""
+    return message.replace(str(layout.absolute(spec.input_path)), spec.input_name)
 
 
 def _run(spec: JobSpec, store: JobStore, layout: Layout, folder: Path) -> None:

@@ -248,6 +248,7 @@ class Supervisor:
             input_format=record.input_format,
             parameters=record.parameter_values,
             max_layers=self.settings.max_layers,
+            input_name=record.input_name,
             hooks=record.test_hook if self.settings.test_hooks else None,
         )
         process = self._context.Process(

@@ -128,7 +128,12 @@ async def create_job(
                 raise _conflicting_key()
             return _accepted(earlier, response, replayed=True)
         facts = await inspect_upload(
-            context, upload.path, parameters, timeout=settings.job_timeout_s, limiter=limiter
+            context,
+            upload.path,
+            parameters,
+            display_name=upload.filename or "upload",
+            timeout=settings.job_timeout_s,
+            limiter=limiter,
         )
         check_limits(facts, parameters, settings)
         job_id = uuid.uuid4().hex
