@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -11,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core.cloud import PointCloud
+from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour, Layer, SliceResult
 
 SCHEMA = "slicer-result/1"
@@ -69,23 +71,11 @@ def result_to_dict(
         When a value that must be a number (a height, an area, a coordinate, a
         parameter) is not finite: that is a bug upstream, never written silently.
     """
-    parameters = result.parameters
     metrics = result.metrics
     return {
         "schema": SCHEMA,
         "source": None if source is None else _source(source),
-        "parameters": {
-            "method": parameters.method,
-            "layer_thickness": _number(parameters.layer_thickness, "parameters.layer_thickness"),
-            "build_direction": [
-                _number(c, "parameters.build_direction") for c in parameters.build_direction
-            ],
-            "column_radius": _number(parameters.column_radius, "parameters.column_radius"),
-            "cluster_distance": _number(parameters.cluster_distance, "parameters.cluster_distance"),
-            "neighbors": int(parameters.neighbors),
-            "stop_distance": _number(parameters.stop_distance, "parameters.stop_distance"),
-            "point_spacing": _number(parameters.point_spacing, "parameters.point_spacing"),
-        },
+        "parameters": _parameters(result.parameters),
         "layers": [_layer(layer, f"layers[{i}]") for i, layer in enumerate(result.layers)],
         "metrics": {
             "layers": int(metrics.layers),
@@ -122,6 +112,38 @@ def result_to_json(
 
 def _dumps(value: Any) -> str:
     return json.dumps(value, allow_nan=False, separators=(", ", ": "))
+
+
+def _parameters(parameters: ResolvedParameters) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "method": str(parameters.method),
+        "layer_thickness": _number(parameters.layer_thickness, "parameters.layer_thickness"),
+        "build_direction": [
+            _number(c, "parameters.build_direction") for c in parameters.build_direction
+        ],
+        "column_radius": _number(parameters.column_radius, "parameters.column_radius"),
+        "cluster_distance": _number(parameters.cluster_distance, "parameters.cluster_distance"),
+        "neighbors": int(parameters.neighbors),
+        "stop_distance": _number(parameters.stop_distance, "parameters.stop_distance"),
+        "point_spacing": _number(parameters.point_spacing, "parameters.point_spacing"),
+    }
+    for field in dataclasses.fields(parameters):  # fields added after DESIGN §4, after its keys
+        if field.name not in data:
+            data[field.name] = _plain(getattr(parameters, field.name), f"parameters.{field.name}")
+    return data
+
+
+def _plain(value: Any, where: str) -> Any:
+    """A parameter value as JSON: None, bool, int, str, finite float, or a list of them."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return _number(float(value), where)
+    if isinstance(value, tuple | list):
+        return [_plain(item, where) for item in value]
+    raise TypeError(f"{where}: cannot write a {type(value).__name__} as JSON")
 
 
 def _layer(layer: Layer, where: str) -> dict[str, Any]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -16,6 +17,16 @@ from slicer_core.export.json_format import SCHEMA
 from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 
+_DESIGN_PARAMETERS = (
+    "method",
+    "layer_thickness",
+    "build_direction",
+    "column_radius",
+    "cluster_distance",
+    "neighbors",
+    "stop_distance",
+    "point_spacing",
+)
 _PAIR_TYPES = {list, tuple}
 _NUMBER_TYPES = {int, float}  # exact types: bool, a subclass of int, is refused
 
@@ -94,7 +105,16 @@ def _parameters(data: Mapping[str, Any]) -> ResolvedParameters:
     method = _key(data, "method", where)
     if not isinstance(method, str):
         _fail(f"{where}.method", "must be a string", method)
+    extras = {}
+    for field in dataclasses.fields(ResolvedParameters):  # fields added after DESIGN §4
+        if field.name in _DESIGN_PARAMETERS:
+            continue
+        if field.name in data:
+            extras[field.name] = _plain(data[field.name], f"{where}.{field.name}")
+        elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
+            _key(data, field.name, where)  # raises: a required field is missing
     return ResolvedParameters(
+        **extras,
         method=method,
         layer_thickness=_float(_key(data, "layer_thickness", where), f"{where}.layer_thickness"),
         build_direction=(x, y, z),
@@ -104,6 +124,17 @@ def _parameters(data: Mapping[str, Any]) -> ResolvedParameters:
         stop_distance=_float(_key(data, "stop_distance", where), f"{where}.stop_distance"),
         point_spacing=_float(_key(data, "point_spacing", where), f"{where}.point_spacing"),
     )
+
+
+def _plain(value: Any, where: str) -> Any:
+    """A parameter value read back: None, bool, int, str, finite float, or a tuple of them."""
+    if value is None or isinstance(value, bool | str | int):
+        return value
+    if isinstance(value, float):
+        return _float(value, where)
+    if isinstance(value, list):
+        return tuple(_plain(item, where) for item in value)
+    _fail(where, "must be a number, a string, a list or null", value)
 
 
 def _layer(item: Any, where: str) -> Layer:

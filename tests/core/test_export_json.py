@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from dataclasses import replace
@@ -20,9 +21,20 @@ from slicer_core.export import (
     result_to_json,
     source_of,
 )
+from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import SliceMetrics, SliceResult
-from tests.core.test_export_cases import OPEN, OUTER, sample_result
+from tests.core.test_export_cases import OPEN, OUTER, PARAMETERS, sample_result
 
+DESIGN_PARAMETERS = [
+    "method",
+    "layer_thickness",
+    "build_direction",
+    "column_radius",
+    "cluster_distance",
+    "neighbors",
+    "stop_distance",
+    "point_spacing",
+]
 SOURCE = {"format": "xyz", "points": 160, "dropped": 2, "bounds": [[0, 0, 0], [7.5, 4, 2]]}
 
 
@@ -55,7 +67,8 @@ def test_document_has_exactly_the_design_keys() -> None:
     assert list(data) == ["schema", "source", "parameters", "layers", "metrics"]
     assert data["schema"] == "slicer-result/1"
     assert data["source"] == SOURCE
-    assert data["parameters"] == {
+    assert list(data["parameters"])[:8] == DESIGN_PARAMETERS  # fields added later may follow
+    assert {key: data["parameters"][key] for key in DESIGN_PARAMETERS} == {
         "method": "compound",
         "layer_thickness": 0.5,
         "build_direction": [0.0, 0.0, 1.0],
@@ -85,6 +98,21 @@ def test_document_has_exactly_the_design_keys() -> None:
         "class_points": 90,
     }
     assert first["contours"][1]["hole"] is True and first["contours"][1]["area"] == -4.0
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _LaterParameters(ResolvedParameters):
+    bridge_distance: float | None = None
+    passes: tuple[int, int] = (1, 2)
+
+
+def test_parameters_added_later_are_written_after_the_design_keys() -> None:
+    fields = dataclasses.asdict(PARAMETERS)
+    result = replace(sample_result(), parameters=_LaterParameters(**fields, bridge_distance=0.5))
+    data = result_to_dict(result)["parameters"]
+    assert list(data)[:8] == DESIGN_PARAMETERS
+    assert list(data)[-2:] == ["bridge_distance", "passes"]
+    assert data["bridge_distance"] == 0.5 and data["passes"] == [1, 2]
 
 
 def test_open_contour_carries_its_reason_and_closed_ones_do_not() -> None:
