@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         concaveman = {
             f"concavity={c:g}, length_threshold={t:g} sp": concaveman_hull(c, t * case.spacing)
-            for c in (1.0, 2.0, 3.0)
+            for c in (0.5, 1.0, 2.0)
             for t in (0.0, 2.0)
         }
         shapely_grid = {f"ratio={q:g}": shapely_hull(q) for q in (0.02, 0.05, 0.1, 0.2, 0.3)}
