@@ -11,6 +11,7 @@ import shapely
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
+from shapely import affinity
 from shapely.geometry import LinearRing
 
 from slicer_core.parameters import SliceParameters
@@ -132,7 +133,7 @@ def test_rotation_about_the_build_axis_rotates_contours(cloud: Cloud, angle: flo
         assert sorted((k.closed, k.hole) for k in new.contours) == sorted(
             (k.closed, k.hole) for k in old.contours
         ), f"layer {old.index}"
-        expected = shapely.affinity.rotate(_region(old), angle, origin=(0, 0), use_radians=True)
+        expected = affinity.rotate(_region(old), angle, origin=(0, 0), use_radians=True)
         produced = _region(new)
         union = shapely.union(expected, produced).area
         if union > 0:
