@@ -199,6 +199,11 @@ def test_bad_parameters_exit_1_with_one_line(
     assert not output.exists()
 
 
+def test_quiet_still_reports_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, err = run_cli(capsys, "slice", str(tmp_path / "nope.xyz"), "-o", "r.json", "--quiet")
+    assert code == 1 and err.count("\n") == 1 and err.startswith("slicer: error: ")
+
+
 def test_missing_input_exits_1(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     output = tmp_path / "r.json"
     code, err = run_cli(capsys, "slice", str(tmp_path / "nope.ply"), "-o", str(output))

@@ -113,6 +113,12 @@ def test_layer_index_out_of_range_names_the_range(index: int) -> None:
         svg_layer(sample_result(), index)
 
 
+@pytest.mark.parametrize("index", ["1", 1.0, True, None])
+def test_layer_index_must_be_an_integer(index: object) -> None:
+    with pytest.raises(ParameterError, match="layer index must be"):
+        svg_layer(sample_result(), index)  # type: ignore[arg-type]
+
+
 def test_layer_of_a_result_without_layers() -> None:
     with pytest.raises(ParameterError, match="no layers"):
         svg_layer(replace(sample_result(), layers=()), 0)
