@@ -125,26 +125,23 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
         chosen = -1
-        for attempt in range(3):
+        for attempt in range(2):
+            # First the K nearest within r, then up to k_max within 2 r; when neither
+            # gives an admissible step the walk backs out of the dead end instead of
+            # jumping far (a long chord cuts the shape).
             count = 0
-            if attempt < 2:
-                limit = k_first if attempt == 0 else k_max
-                for j in range(min(limit, k_max)):
-                    c = neighbors[cur, j]
-                    if c < 0:
-                        break
-                    if attempt == 0:
-                        dx = pts[c, 0] - pts[cur, 0]
-                        dy = pts[c, 1] - pts[cur, 1]
-                        if dx * dx + dy * dy > max_step * max_step:
-                            break
-                    scratch_idx[count] = c
-                    count += 1
-            else:
-                for c in range(m):
-                    if c != cur and (not used[c] or c == seed):
-                        scratch_idx[count] = c
-                        count += 1
+            limit = k_first if attempt == 0 else k_max
+            reach = max_step * max_step * (1.0 if attempt == 0 else 4.0)
+            for j in range(min(limit, k_max)):
+                c = neighbors[cur, j]
+                if c < 0:
+                    break
+                dx = pts[c, 0] - pts[cur, 0]
+                dy = pts[c, 1] - pts[cur, 1]
+                if dx * dx + dy * dy > reach:
+                    break
+                scratch_idx[count] = c
+                count += 1
             for j in range(count):
                 c = scratch_idx[j]
                 vx = pts[c, 0] - pts[cur, 0]

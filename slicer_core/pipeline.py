@@ -23,6 +23,10 @@ Progress = Callable[[int, int], None]
 
 # Projected points closer than about this many spacings count as repeated (Step 5).
 MERGE_SPACINGS = 0.25
+# A hole whose class points lie deeper than this (median, in spacings) inside its ring
+# is a filled patch, not a wall.
+PATCH_DEPTH_SPACINGS = 2.0
+_PATCH = "a filled patch inside another contour (a surface lying in the slab), not a wall"
 
 
 def slice_point_cloud(
@@ -102,7 +106,9 @@ def _slice_layer(
 ) -> Layer:
     projected = project_slab(slab, height, method=params.method, column_radius=params.column_radius)
     projected = merge_close(projected, MERGE_SPACINGS * params.point_spacing)
-    closed_rings, class_sizes, open_contours = [], [], []
+    closed_rings: list[NDArray[np.float64]] = []
+    members_of: list[NDArray[np.float64]] = []
+    open_contours: list[Contour] = []
     if len(projected):
         labels = classify_points(projected, cluster_distance=params.cluster_distance)
         order = np.argsort(labels, kind="stable")
@@ -116,18 +122,40 @@ def _slice_layer(
             )
             if traced.closed:
                 closed_rings.append(traced.points)
-                class_sizes.append(len(members))
+                members_of.append(projected[members])
             else:
                 open_contours.append(
                     Contour(_frozen(traced.points), False, False, 0.0, len(members), traced.reason)
                 )
     oriented, holes = nest_rings(closed_rings)
+    patches = [
+        i
+        for i, hole in enumerate(holes)
+        if hole and _is_patch(members_of[i], oriented[i], params.point_spacing)
+    ]
+    if patches:
+        # A filled patch inside a contour is a surface lying in the slab (vertically
+        # projected), not a wall: it bounds no hole. Report it open and nest again.
+        for i in patches:
+            open_contours.append(
+                Contour(_frozen(oriented[i]), False, False, 0.0, len(members_of[i]), _PATCH)
+            )
+        keep = [i for i in range(len(oriented)) if i not in set(patches)]
+        closed_rings = [closed_rings[i] for i in keep]
+        members_of = [members_of[i] for i in keep]
+        oriented, holes = nest_rings(closed_rings)
     contours = [
-        Contour(_frozen(ring), True, hole, signed_area(ring), size)
-        for ring, hole, size in zip(oriented, holes, class_sizes, strict=True)
+        Contour(_frozen(ring), True, hole, signed_area(ring), len(members))
+        for ring, hole, members in zip(oriented, holes, members_of, strict=True)
     ]
     contours.extend(open_contours)
     return Layer(index, height, len(slab), tuple(contours), _layer_error(slab, contours))
+
+
+def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:
+    """True when a class fills its ring instead of lining it (median depth > a few s)."""
+    d = distances_to_segments(members, ring, np.roll(ring, -1, axis=0))
+    return bool(np.median(d) > PATCH_DEPTH_SPACINGS * spacing)
 
 
 def _layer_error(slab: NDArray[np.float64], contours: list[Contour]) -> LayerError:
