@@ -40,7 +40,8 @@ def svg_sheet(result: SliceResult) -> str:
 
     Each cell shows its layer's closed rings as one ``<path>`` with
     ``fill-rule="evenodd"`` (so holes stay empty), open contours as unfilled
-    ``<polyline>`` elements, and the layer index and height underneath. A scale bar of a
+    ``<polyline>`` elements (their ``<title>``, shown on hover, says why they are open),
+    and the layer index and height underneath. A scale bar of a
     round length, labelled with its value in the cloud's units, runs under the grid.
 
     Parameters
@@ -158,7 +159,10 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
         if contour.closed:
             rings.append(f"M{xy}Z")
         else:
-            polylines.append(f'<polyline class="open" {_OPEN} points="{xy}"/>')
+            why = escape(f"open contour: {contour.reason or 'no reason given'}")
+            polylines.append(
+                f'<polyline class="open" {_OPEN} points="{xy}"><title>{why}</title></polyline>'
+            )
     caption = f"layer {layer.index}, z = {_label(layer.z)}"
     parts = [
         f'<g class="layer" id="layer-{layer.index}" data-z="{float(layer.z)!r}">',

@@ -63,6 +63,9 @@ def test_closed_rings_are_one_evenodd_path_per_layer_and_open_ones_unfilled() ->
     assert len(polylines) == 1
     assert polylines[0].attrib["fill"] == "none"
     assert len(polylines[0].attrib["points"].split()) == 3
+    title = polylines[0].find("svg:title", NS)
+    assert title is not None and title.text is not None
+    assert title.text.endswith("no candidate within K neighbours after 3 steps")
     assert cells[0].find("svg:polyline", NS) is None
 
 
