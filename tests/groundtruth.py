@@ -320,6 +320,10 @@ class LayerScore:
         spacing / 4) to the true boundary, in point spacings; NaN if either is empty.
     boundary_samples : int
         Number of densified boundary points behind ``boundary_distance``.
+    truth_distance, truth_samples : float, int
+        The other way round: from the true boundary (densified) to the produced one.
+        Large when a part of the section has no contour near it; a ring that retraces
+        the boundary back and forth scores well on ``boundary_distance`` but not on IoU.
     simple_rings : int
         Closed contours whose ring is simple (``LinearRing.is_simple``).
     area, truth_area : float
@@ -334,6 +338,8 @@ class LayerScore:
     truth_rings: int
     boundary_distance: float
     boundary_samples: int
+    truth_distance: float
+    truth_samples: int
     simple_rings: int
     area: float
     truth_area: float
@@ -348,7 +354,8 @@ class LayerScore:
         return (
             f"layer {self.index:3d} z={self.z:+.5g} IoU={self.iou:.4f} "
             f"contours={self.contours} (+{self.open_contours} open) truth={self.truth_rings} "
-            f"dist={self.boundary_distance:.3f} sp simple={self.simple_rings}/{self.contours} "
+            f"dist={self.boundary_distance:.3f} sp back={self.truth_distance:.3f} sp "
+            f"simple={self.simple_rings}/{self.contours} "
             f"area={self.area:.5g} truth={self.truth_area:.5g}"
         )
 
@@ -360,7 +367,10 @@ def compare_layer(layer: Layer, truth: BaseGeometry, spacing: float) -> LayerSco
     union = float(shapely.union(region, truth).area)
     iou = 1.0 if union == 0.0 else float(shapely.intersection(region, truth).area) / union
     simple = sum(bool(LinearRing(np.asarray(c.points)).is_simple) for c in closed)
-    distance, samples = _boundary_distance(layer, truth, spacing)
+    ours = _polylines(layer)
+    exact = [shapely.get_coordinates(p) for p in shapely.get_parts(truth.boundary)]
+    distance, samples = _mean_distance(ours, exact, spacing)
+    coverage, truth_samples = _mean_distance(exact, ours, spacing)
     return LayerScore(
         index=layer.index,
         z=layer.z,
@@ -370,34 +380,38 @@ def compare_layer(layer: Layer, truth: BaseGeometry, spacing: float) -> LayerSco
         truth_rings=ring_count(truth),
         boundary_distance=distance,
         boundary_samples=samples,
+        truth_distance=coverage,
+        truth_samples=truth_samples,
         simple_rings=simple,
         area=float(region.area),
         truth_area=float(truth.area),
     )
 
 
-def _boundary_distance(layer: Layer, truth: BaseGeometry, spacing: float) -> tuple[float, int]:
-    """Mean distance (in spacings) from the densified produced boundary to the truth's."""
+def _polylines(layer: Layer) -> list[NDArray[np.float64]]:
+    """Every contour of a layer as a polyline (closed rings repeat their first point)."""
     lines = []
     for contour in layer.contours:
         points = np.asarray(contour.points, dtype=np.float64)
-        if len(points) < 2:
-            continue
-        if contour.closed:
-            points = np.vstack([points, points[:1]])
-        lines.append(shapely.linestrings(points))
-    if not lines or truth.is_empty:
+        if len(points) >= 2:
+            lines.append(np.vstack([points, points[:1]]) if contour.closed else points)
+    return lines
+
+
+def _mean_distance(
+    source: list[NDArray[np.float64]], target: list[NDArray[np.float64]], spacing: float
+) -> tuple[float, int]:
+    """Mean distance (in spacings) from ``source`` polylines, densified, to ``target``."""
+    source = [line for line in source if len(line) >= 2]
+    target = [line for line in target if len(line) >= 2]
+    if not source or not target:
         return math.nan, 0
-    dense = shapely.segmentize(np.asarray(lines, dtype=object), spacing / 4.0)
+    dense = shapely.segmentize([shapely.linestrings(line) for line in source], spacing / 4.0)
     samples = shapely.points(np.concatenate([shapely.get_coordinates(g) for g in dense]))
-    segments = [
-        shapely.linestrings(np.stack([c[:-1], c[1:]], axis=1))
-        for c in (shapely.get_coordinates(p) for p in shapely.get_parts(truth.boundary))
-        if len(c) >= 2
-    ]
-    if not segments:
-        return math.nan, 0
-    tree = shapely.STRtree(np.concatenate(segments))
+    segments = np.concatenate(
+        [shapely.linestrings(np.stack([line[:-1], line[1:]], axis=1)) for line in target]
+    )
+    tree = shapely.STRtree(segments)
     _, distances = tree.query_nearest(samples, return_distance=True, all_matches=False)
     return float(np.mean(distances)) / spacing, len(samples)
 
@@ -417,6 +431,8 @@ class Summary:
     boundary_distance : float
         Mean produced-to-true boundary distance in spacings, pooled over every
         densified boundary point of every layer (each unit of length weighs the same).
+    truth_distance : float
+        The same from the true boundary to the produced one (diagnostic).
     open_contours : int
         Contours the tracer could not close, all layers together.
     layers : tuple of LayerScore
@@ -427,6 +443,7 @@ class Summary:
     count_match: float
     simple_fraction: float
     boundary_distance: float
+    truth_distance: float
     open_contours: int
     layers: tuple[LayerScore, ...]
 
@@ -439,7 +456,8 @@ class Summary:
         return (
             f"mean IoU {self.mean_iou:.4f}  count match {100 * self.count_match:.1f}%  "
             f"simple {100 * self.simple_fraction:.1f}%  "
-            f"boundary {self.boundary_distance:.3f} spacing  open {self.open_contours}"
+            f"boundary {self.boundary_distance:.3f} spacing (back {self.truth_distance:.3f})  "
+            f"open {self.open_contours}"
         )
 
 
@@ -488,11 +506,14 @@ def evaluate(
     closed = sum(s.contours for s in scores)
     samples = sum(s.boundary_samples for s in scores)
     pooled = sum(s.boundary_distance * s.boundary_samples for s in scores if s.boundary_samples)
+    truth_samples = sum(s.truth_samples for s in scores)
+    back = sum(s.truth_distance * s.truth_samples for s in scores if s.truth_samples)
     return Summary(
         mean_iou=float(np.mean([s.iou for s in scores])) if scores else math.nan,
         count_match=float(np.mean([s.count_match for s in scores])) if scores else math.nan,
         simple_fraction=1.0 if closed == 0 else sum(s.simple_rings for s in scores) / closed,
         boundary_distance=pooled / samples if samples else math.nan,
+        truth_distance=back / truth_samples if truth_samples else math.nan,
         open_contours=sum(s.open_contours for s in scores),
         layers=scores,
     )
