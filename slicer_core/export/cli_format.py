@@ -12,7 +12,7 @@ PART_ID = 1  # the CLI's part identifier: one sliced cloud is one part
 DIR_HOLE = 0  # closed, clockwise: an internal boundary
 DIR_OUTER = 1  # closed, counter-clockwise: an external boundary
 DIR_OPEN = 2  # an open line
-_SIGNIFICANT = 10  # significant digits kept for the largest coordinate
+_SIGNIFICANT = 12  # significant digits kept for the largest coordinate (or height)
 
 
 def cli_text(result: SliceResult) -> str:

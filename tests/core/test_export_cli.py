@@ -139,7 +139,9 @@ def test_coordinates_parse_back_with_their_precision(offset: float) -> None:
     _, layers = parse(text)
     written = layers[0][1][0].points
     extent = max(np.abs(points).max(), 0.75)
-    np.testing.assert_allclose(written, points, rtol=0, atol=extent * 1e-9)
+    np.testing.assert_allclose(
+        written, points, rtol=0, atol=extent * 1e-11
+    )  # 12 significant digits
 
 
 def test_result_without_layers() -> None:
