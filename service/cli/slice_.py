@@ -185,7 +185,7 @@ def write_atomically(path: Path, text: str) -> None:
     OSError
         Naming ``path`` when its folder is missing or not writable.
     """
-    folder = path.parent if str(path.parent) else Path(".")
+    folder = path.parent
     try:
         handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=folder)
     except OSError as error:
@@ -231,7 +231,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     if Path(args.file).resolve() in resolved:
         parser.error("an output file must not be the input FILE")
     for path in outputs:
-        folder = path.parent if str(path.parent) else Path(".")
+        folder = path.parent
         if not folder.is_dir():
             raise FileNotFoundError(errno.ENOENT, "output folder does not exist", str(folder))
         if path.is_dir():
