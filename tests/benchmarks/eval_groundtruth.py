@@ -7,7 +7,8 @@ Run from the repository root::
     .venv/bin/python -m tests.benchmarks.eval_groundtruth --noise 0.2 --param cluster_distance=3sp
 
 ``--param name=value`` overrides one ``SliceParameters`` field; a value ending in ``sp``
-is in units of the cloud's point spacing (``column_radius=1.5sp``).
+is in units of the cloud's point spacing (``column_radius=1.5sp``). ``--svg DIR`` draws
+each listed layer (exact section grey, ours red/blue) for a look in a browser.
 """
 
 from __future__ import annotations
@@ -22,9 +23,14 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a file: make ``tests`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+import numpy as np
+from numpy.typing import NDArray
+from shapely.geometry.base import BaseGeometry
+
 from slicer_core.parameters import SliceParameters
 from slicer_core.pipeline import slice_point_cloud
-from tests.groundtruth import MODELS, build_case, evaluate, load_model
+from slicer_core.result import Layer
+from tests.groundtruth import MODELS, build_case, evaluate, load_model, polygons_of
 
 _INT_FIELDS = {"neighbors", "layers", "max_layers"}
 
@@ -53,6 +59,46 @@ def parse_overrides(items: list[str], spacing: float) -> dict[str, object]:
     return overrides
 
 
+def layer_svg(layer: Layer, truth: BaseGeometry, title: str) -> str:
+    """An SVG of one layer: the exact section filled grey, our contours on top.
+
+    Outer contours are red, holes blue, open contours orange dashed; every vertex is a dot.
+    """
+    ours = [np.asarray(c.points) for c in layer.contours]
+    exact = [np.asarray(r.coords) for p in polygons_of(truth) for r in (p.exterior, *p.interiors)]
+    everything = np.concatenate([*ours, *exact]) if ours or exact else np.zeros((1, 2))
+    low, high = everything.min(axis=0), everything.max(axis=0)
+    size = float(max(high - low)) or 1.0
+    scale = 760.0 / size
+
+    def path(points: NDArray[np.float64], close: bool) -> str:
+        xy = (points - low) * scale + 20.0
+        xy[:, 1] = 800.0 - xy[:, 1]  # y up
+        text = " ".join(f"{x:.2f},{y:.2f}" for x, y in xy)
+        return f"M {text}{' Z' if close else ''}"
+
+    parts = [
+        '<svg xmlns="http://www.w3.org/2000/svg" width="800" height="830">',
+        f'<text x="10" y="825" font-size="14">{title}</text>',
+        '<path fill="#ccc" fill-rule="evenodd" stroke="#888" stroke-width="0.5" d="'
+        + " ".join(path(r, True) for r in exact)
+        + '"/>',
+    ]
+    for contour, points in zip(layer.contours, ours, strict=True):
+        colour = "orange" if not contour.closed else ("blue" if contour.hole else "red")
+        dash = ' stroke-dasharray="4 2"' if not contour.closed else ""
+        parts.append(
+            f'<path fill="none" stroke="{colour}" stroke-width="1"{dash} '
+            f'd="{path(points, contour.closed)}"/>'
+        )
+        xy = (points - low) * scale + 20.0
+        parts += [
+            f'<circle cx="{x:.2f}" cy="{800.0 - y:.2f}" r="1.2" fill="{colour}"/>' for x, y in xy
+        ]
+    parts.append("</svg>")
+    return "\n".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the ground-truth figures of each model."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -66,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--worst", type=int, default=5, help="list this many worst layers")
     parser.add_argument("--all-layers", action="store_true", help="list every layer")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE[sp]")
+    parser.add_argument(
+        "--svg", type=Path, default=None, metavar="DIR", help="write an SVG of each listed layer"
+    )
     args = parser.parse_args(argv)
 
     print(f"machine: {platform.platform()} {platform.processor() or ''} cpus={os.cpu_count()}")
@@ -115,6 +164,16 @@ def main(argv: list[str] | None = None) -> int:
         print("   " + ("every layer:" if args.all_layers else f"worst {len(listed)} layers:"))
         for score in listed:
             print(f"     {score.describe()}")
+            if args.svg is not None:
+                args.svg.mkdir(parents=True, exist_ok=True)
+                target = args.svg / f"{name}-layer{score.index:03d}.svg"
+                target.write_text(
+                    layer_svg(
+                        result.layers[score.index],
+                        case.truths[score.index],
+                        f"{name} {score.describe()}",
+                    )
+                )
     return 0
 
 
