@@ -99,11 +99,15 @@ def result_to_json(
     Parameters and returns as `result_to_dict`; the text ends with a newline, never holds
     ``NaN`` or ``Infinity``, and floats keep their exact value (shortest round-trip form).
     """
-    data = result_to_dict(result, source=source, seconds=seconds)
+    # layers are converted one at a time: never all coordinates as Python floats at once
+    data = result_to_dict(dataclasses.replace(result, layers=()), source=source, seconds=seconds)
     lines = []
     for key, value in data.items():
-        if key == "layers" and value:
-            body = ",\n".join(f"    {_dumps(layer)}" for layer in value)
+        if key == "layers" and result.layers:
+            body = ",\n".join(
+                f"    {_dumps(_layer(layer, f'layers[{i}]'))}"
+                for i, layer in enumerate(result.layers)
+            )
             lines.append(f"  {_dumps(key)}: [\n{body}\n  ]")
         else:
             lines.append(f"  {_dumps(key)}: {_dumps(value)}")

@@ -203,6 +203,12 @@ def test_json_text_is_one_layer_a_line() -> None:
     assert len(lines) < 20
 
 
+def test_json_text_holds_exactly_the_dict() -> None:
+    seconds = {"read": 0.25, "slice": 3.0}
+    text = result_to_json(sample_result(), source=SOURCE, seconds=seconds)
+    assert json.loads(text) == result_to_dict(sample_result(), source=SOURCE, seconds=seconds)
+
+
 def test_result_without_layers_round_trips() -> None:
     result = replace(sample_result(), layers=())
     text = result_to_json(result)
