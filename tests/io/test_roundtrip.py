@@ -204,3 +204,23 @@ def test_points_are_read_only_float64(tmp_path: Path) -> None:
     points = load_point_cloud(write(tmp_path / "c.ply", ply_bytes(AS_FLOAT32))).points
     assert points.dtype == np.float64 and points.flags.c_contiguous and not points.flags.writeable
     assert set(FORMATS) >= {"ply", "pcd", "xyz", "csv", "pts", "las", "laz", "obj", "off", "stl"}
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_ply_with_interleaved_mixed_type_coordinates(tmp_path: Path, order: str) -> None:
+    kinds = [
+        ("z", "i2", "short"),
+        ("w", "f4", "float"),
+        ("x", "f8", "double"),
+        ("y", "u1", "uchar"),
+    ]
+    rows = np.zeros(40, dtype=[(name, order + kind) for name, kind, _ in kinds])
+    expected = np.random.default_rng(4).integers(0, 200, size=(40, 3)).astype(np.float64)
+    for axis, name in enumerate("xyz"):
+        rows[name] = expected[:, axis]
+    encoding = {"<": "binary_little_endian", ">": "binary_big_endian"}[order]
+    header = f"ply\nformat {encoding} 1.0\nelement vertex 40\n" + "".join(
+        f"property {word} {name}\n" for name, _, word in kinds
+    )
+    path = write(tmp_path / "mixed.ply", (header + "end_header\n").encode() + rows.tobytes())
+    np.testing.assert_array_equal(load_point_cloud(path).points, expected)
