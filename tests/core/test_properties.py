@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import reduce
 
 import numpy as np
 import shapely
@@ -16,7 +15,8 @@ from shapely.geometry import LinearRing
 
 from slicer_core.parameters import SliceParameters
 from slicer_core.pipeline import slice_point_cloud
-from slicer_core.result import Layer, SliceResult
+from slicer_core.result import SliceResult
+from tests.groundtruth import layer_region
 
 PROPERTY_SETTINGS = settings(
     max_examples=10,
@@ -69,11 +69,6 @@ clouds = st.builds(
 
 def _slice(points: NDArray[np.float64], layers: int) -> SliceResult:
     return slice_point_cloud(points, SliceParameters(layers=layers))
-
-
-def _region(layer: Layer) -> shapely.Geometry:
-    rings = [shapely.Polygon(c.points) for c in layer.contours if c.closed]
-    return reduce(shapely.symmetric_difference, rings, shapely.Polygon())
 
 
 def _shape(result: SliceResult) -> list[list[tuple[bool, bool, int]]]:
@@ -133,8 +128,8 @@ def test_rotation_about_the_build_axis_rotates_contours(cloud: Cloud, angle: flo
         assert sorted((k.closed, k.hole) for k in new.contours) == sorted(
             (k.closed, k.hole) for k in old.contours
         ), f"layer {old.index}"
-        expected = affinity.rotate(_region(old), angle, origin=(0, 0), use_radians=True)
-        produced = _region(new)
+        expected = affinity.rotate(layer_region(old), angle, origin=(0, 0), use_radians=True)
+        produced = layer_region(new)
         union = shapely.union(expected, produced).area
         if union > 0:
             iou = shapely.intersection(expected, produced).area / union
