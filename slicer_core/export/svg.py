@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import operator
+import re
 from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
@@ -21,6 +22,7 @@ _SCALE_BAR = 34.0  # height of the band that holds the scale bar
 _FONT = 'font-family="sans-serif" font-size="12"'
 _FILL = 'fill="#4a90d9" fill-opacity="0.35" stroke="#1f4e79" stroke-width="1"'
 _OPEN = 'fill="none" stroke="#d0021b" stroke-width="1" stroke-dasharray="4 2"'
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,7 @@ def _document(width: float, height: float, title: str, parts: list[str]) -> str:
         f'width="{width:g}" height="{height:g}">'
     )
     background = f'<rect width="{width:g}" height="{height:g}" fill="white"/>'
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', head, f"<title>{escape(title)}</title>"]
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', head, f"<title>{_xml_text(title)}</title>"]
     return "\n".join([*lines, background, *parts, "</svg>"]) + "\n"
 
 
@@ -159,7 +161,7 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
         if contour.closed:
             rings.append(f"M{xy}Z")
         else:
-            why = escape(f"open contour: {contour.reason or 'no reason given'}")
+            why = _xml_text(f"open contour: {contour.reason or 'no reason given'}")
             polylines.append(
                 f'<polyline class="open" {_OPEN} points="{xy}"><title>{why}</title></polyline>'
             )
@@ -174,7 +176,7 @@ def _cell(layer: Layer, frame: _Frame, x0: float, y0: float, cell: float) -> str
     parts.extend(polylines)
     parts.append(
         f'<text class="caption" x="{x0 + cell / 2:g}" y="{y0 + cell + 13:g}" '
-        f'text-anchor="middle" {_FONT}>{escape(caption)}</text>'
+        f'text-anchor="middle" {_FONT}>{_xml_text(caption)}</text>'
     )
     parts.append("</g>")
     return "\n".join(parts)
@@ -239,3 +241,8 @@ def _round_length(target: float) -> float:
 
 def _label(value: float) -> str:
     return np.format_float_positional(value, precision=6, unique=True, fractional=False, trim="-")
+
+
+def _xml_text(text: str) -> str:
+    """``text`` escaped for XML, without the characters XML 1.0 cannot hold at all."""
+    return escape(_NOT_XML.sub("\ufffd", text))

@@ -1,8 +1,10 @@
-"""Hand-built results shared by the export tests, and checks that they obey the contracts."""
+"""Results shared by the export tests (hand-built, and a hypothesis strategy); their checks."""
 
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from slicer_core.parameters import ResolvedParameters
@@ -74,6 +76,60 @@ def sample_result() -> SliceResult:
     )
     metrics = SliceMetrics(
         layers=4, contours=4, cumulative_error=4.8, mean_error=4.8 / 153, unscored_layers=1
+    )
+    return SliceResult(parameters=PARAMETERS, layers=layers, metrics=metrics)
+
+
+FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
+OPTIONAL = st.none() | FINITE
+#: Coordinates a real cloud can have (any float64 would overflow a drawing's extent).
+PLAUSIBLE = st.floats(min_value=-1e9, max_value=1e9, allow_nan=False)
+
+
+EXPORT_SETTINGS = settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+
+
+@st.composite
+def contours(draw: st.DrawFn, values: st.SearchStrategy[float] = FINITE) -> Contour:
+    """Any contour: 0 to 6 points drawn from ``values``, open ones with a text reason."""
+    size = draw(st.integers(0, 6))
+    points = np.array(draw(st.lists(values, min_size=2 * size, max_size=2 * size)))
+    closed = draw(st.booleans())
+    return Contour(
+        points=points.reshape(size, 2),
+        closed=closed,
+        hole=draw(st.booleans()),
+        area=draw(FINITE),
+        class_points=draw(st.integers(0, 10**9)),
+        reason=None if closed else draw(st.text(max_size=20)),
+    )
+
+
+@st.composite
+def results(draw: st.DrawFn, values: st.SearchStrategy[float] = FINITE) -> SliceResult:
+    """Any result of 0 to 4 layers (its numbers need not be consistent with each other)."""
+    layers = tuple(
+        Layer(
+            index=index,
+            z=draw(values),
+            points=draw(st.integers(0, 10**12)),
+            contours=tuple(draw(st.lists(contours(values), max_size=3))),
+            error=LayerError(mean=draw(OPTIONAL), sum=draw(OPTIONAL)),
+        )
+        for index in range(draw(st.integers(0, 4)))
+    )
+    metrics = SliceMetrics(
+        layers=len(layers),
+        contours=draw(st.integers(0, 100)),
+        cumulative_error=draw(FINITE),
+        mean_error=draw(FINITE),
+        unscored_layers=draw(st.integers(0, 4)),
     )
     return SliceResult(parameters=PARAMETERS, layers=layers, metrics=metrics)
 

@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
+from hypothesis import given
 
 from slicer_core.export import cli_text
+from slicer_core.export.cli_format import DIR_HOLE, DIR_OUTER
 from slicer_core.result import Contour, Layer, LayerError, SliceResult
-from tests.core.test_export_cases import HOLE, OPEN, OUTER, SMALL, sample_result, shoelace
+from tests.core.test_export_cases import (
+    EXPORT_SETTINGS,
+    HOLE,
+    OPEN,
+    OUTER,
+    PLAUSIBLE,
+    SMALL,
+    results,
+    sample_result,
+    shoelace,
+)
 
 ERROR = LayerError(mean=None, sum=None)
 
@@ -147,3 +160,22 @@ def test_coordinates_parse_back_with_their_precision(offset: float) -> None:
 def test_result_without_layers() -> None:
     header, layers = parse(cli_text(replace(sample_result(), layers=())))
     assert "$$LAYERS/0" in header and layers == []
+
+
+@EXPORT_SETTINGS
+@given(results(PLAUSIBLE))
+def test_any_result_writes_parseable_cli(result: SliceResult) -> None:
+    text = cli_text(result)
+    for line in text.splitlines()[8:-1]:  # geometry: fixed-point numbers only, no exponent
+        values = line.partition("/")[2].split(",")
+        assert all(re.fullmatch(r"-?\d+(\.\d+)?", value) for value in values), line
+    header, layers = parse(text)
+    assert f"$$LAYERS/{len(result.layers)}" in header
+    heights = [z for z, _ in layers]
+    assert heights == sorted(heights) and len(heights) == len(result.layers)
+    rings = sum(1 for layer in result.layers for c in layer.contours if len(c.points))
+    assert sum(len(polylines) for _, polylines in layers) == rings
+    for _, polylines in layers:
+        for polyline in polylines:
+            if polyline.direction in (DIR_OUTER, DIR_HOLE):
+                np.testing.assert_array_equal(polyline.points[0], polyline.points[-1])

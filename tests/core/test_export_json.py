@@ -11,8 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import given
 
 from slicer_core.cloud import PointCloud
 from slicer_core.errors import ResultFormatError, SlicerError
@@ -24,8 +23,15 @@ from slicer_core.export import (
     source_of,
 )
 from slicer_core.parameters import ResolvedParameters
-from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
-from tests.core.test_export_cases import OPEN, OUTER, PARAMETERS, sample_result
+from slicer_core.result import SliceMetrics, SliceResult
+from tests.core.test_export_cases import (
+    EXPORT_SETTINGS,
+    OPEN,
+    OUTER,
+    PARAMETERS,
+    results,
+    sample_result,
+)
 
 DESIGN_PARAMETERS = [
     "method",
@@ -326,54 +332,7 @@ def test_unknown_keys_are_ignored() -> None:
     assert_same_result(result_from_dict(data), sample_result())
 
 
-FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
-OPTIONAL = st.none() | FINITE
-
-
-@st.composite
-def contours(draw: st.DrawFn) -> Contour:
-    size = draw(st.integers(0, 6))
-    points = np.array(draw(st.lists(FINITE, min_size=2 * size, max_size=2 * size)))
-    closed = draw(st.booleans())
-    return Contour(
-        points=points.reshape(size, 2),
-        closed=closed,
-        hole=draw(st.booleans()),
-        area=draw(FINITE),
-        class_points=draw(st.integers(0, 10**9)),
-        reason=None if closed else draw(st.text(max_size=20)),
-    )
-
-
-@st.composite
-def results(draw: st.DrawFn) -> SliceResult:
-    layers = tuple(
-        Layer(
-            index=index,
-            z=draw(FINITE),
-            points=draw(st.integers(0, 10**12)),
-            contours=tuple(draw(st.lists(contours(), max_size=3))),
-            error=LayerError(mean=draw(OPTIONAL), sum=draw(OPTIONAL)),
-        )
-        for index in range(draw(st.integers(0, 4)))
-    )
-    metrics = SliceMetrics(
-        layers=len(layers),
-        contours=draw(st.integers(0, 100)),
-        cumulative_error=draw(FINITE),
-        mean_error=draw(FINITE),
-        unscored_layers=draw(st.integers(0, 4)),
-    )
-    return SliceResult(parameters=PARAMETERS, layers=layers, metrics=metrics)
-
-
-@settings(
-    max_examples=60,
-    deadline=None,
-    derandomize=True,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
+@EXPORT_SETTINGS
 @given(results())
 def test_any_result_round_trips_exactly_through_json(result: SliceResult) -> None:
     assert_same_result(result_from_json(result_to_json(result)), result)

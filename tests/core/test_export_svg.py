@@ -9,11 +9,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
 
 from slicer_core.errors import ParameterError
 from slicer_core.export import svg_layer, svg_sheet
-from slicer_core.result import Contour, Layer, LayerError
-from tests.core.test_export_cases import sample_result
+from slicer_core.result import Contour, Layer, LayerError, SliceResult
+from tests.core.test_export_cases import EXPORT_SETTINGS, PLAUSIBLE, results, sample_result
 
 NS = {"svg": "http://www.w3.org/2000/svg"}
 
@@ -164,3 +165,20 @@ def test_grid_holds_many_layers() -> None:
     assert len(corners) == 10  # no two cells share a place
     _, _, width, height = (float(v) for v in root.attrib["viewBox"].split())
     assert all(x + 200 <= width and y + 200 <= height for x, y in corners)
+
+
+@EXPORT_SETTINGS
+@given(results(PLAUSIBLE))
+def test_any_result_draws_as_valid_svg(result: SliceResult) -> None:
+    text = svg_sheet(result)
+    assert "nan" not in text.lower() and "inf" not in text.lower()
+    root = parse(text)
+    cells = root.findall("svg:g[@class='layer']", NS)
+    assert len(cells) == len(result.layers)
+    for cell, layer in zip(cells, result.layers, strict=True):
+        closed = [c for c in layer.contours if c.closed and len(c.points)]
+        opened = [c for c in layer.contours if not c.closed and len(c.points)]
+        assert len(cell.findall("svg:path", NS)) == (1 if closed else 0)
+        assert len(cell.findall("svg:polyline", NS)) == len(opened)
+    for position in range(len(result.layers)):
+        parse(svg_layer(result, position))
