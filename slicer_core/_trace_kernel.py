@@ -86,6 +86,20 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
     nx = int((pts[:, 0].max() - x0) / cell) + 1
     ny = int((pts[:, 1].max() - y0) / cell) + 1
     head = np.full(nx * ny, -1, dtype=np.int64)
+    # Points bucketed by grid cell (counting sort): cell_points[cell_start[c]:...].
+    point_cell = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        point_cell[i] = int((pts[i, 0] - x0) / cell) * ny + int((pts[i, 1] - y0) / cell)
+    cell_start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(m):
+        cell_start[point_cell[i] + 1] += 1
+    for c in range(nx * ny):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    cell_points = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        cell_points[fill[point_cell[i]]] = i
+        fill[point_cell[i]] += 1
     cap = 4 * m + 16
     entry_next = np.empty(cap, dtype=np.int64)
     entry_seg = np.empty(cap, dtype=np.int64)
@@ -125,23 +139,41 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
         chosen = -1
-        for attempt in range(2):
-            # First the K nearest within r, then up to k_max within 2 r; when neither
+        for attempt in range(3):
+            # First the K nearest within r, then all within 2 r, then hairpins; when none
             # gives an admissible step the walk backs out of the dead end instead of
             # jumping far (a long chord cuts the shape).
             count = 0
-            limit = k_first if attempt == 0 else k_max
-            reach = max_step * max_step * (1.0 if attempt == 0 else 4.0)
-            for j in range(min(limit, k_max)):
-                c = neighbors[cur, j]
-                if c < 0:
-                    break
-                dx = pts[c, 0] - pts[cur, 0]
-                dy = pts[c, 1] - pts[cur, 1]
-                if dx * dx + dy * dy > reach:
-                    break
-                scratch_idx[count] = c
-                count += 1
+            if attempt == 0:
+                for j in range(min(k_first, k_max)):
+                    c = neighbors[cur, j]
+                    if c < 0:
+                        break
+                    dx = pts[c, 0] - pts[cur, 0]
+                    dy = pts[c, 1] - pts[cur, 1]
+                    if dx * dx + dy * dy > max_step * max_step:
+                        break
+                    scratch_idx[count] = c
+                    count += 1
+            else:
+                # Every point within 2 r, from the point grid (K nearest may all lie
+                # on one side in a dense stretch).
+                reach = 4.0 * max_step * max_step
+                span = int(math.ceil(2.0 * max_step / cell))
+                gi = int((pts[cur, 0] - x0) / cell)
+                gj = int((pts[cur, 1] - y0) / cell)
+                for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
+                    for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
+                        cell_id = ci * ny + cj
+                        for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
+                            c = cell_points[e]
+                            if c == cur:
+                                continue
+                            dx = pts[c, 0] - pts[cur, 0]
+                            dy = pts[c, 1] - pts[cur, 1]
+                            if dx * dx + dy * dy <= reach:
+                                scratch_idx[count] = c
+                                count += 1
             for j in range(count):
                 c = scratch_idx[j]
                 vx = pts[c, 0] - pts[cur, 0]
@@ -149,13 +181,16 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
                 angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
                 if angle < 0.0:
                     angle += 2.0 * math.pi
-                if angle < min_turn:
-                    # A sharp right hairpin walks back over ground already passed: tried
-                    # only after every other candidate.
-                    angle += 4.0 * math.pi
+                if attempt < 2 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
+                    # A hairpin walks back over ground already passed: allowed only in
+                    # the last try, after every other candidate within 2 r (the tip of
+                    # a thin spike or of an open arc needs one).
+                    angle = -1.0
                 scratch_ang[j] = angle
             order = np.argsort(scratch_ang[:count])
             for j in order:
+                if scratch_ang[j] < 0.0:
+                    continue
                 c = scratch_idx[j]
                 if c == seed:
                     if length < 3 or not left_seed:
