@@ -13,7 +13,7 @@ TEXT_FORMATS = ("xyz", "txt", "csv", "pts")
 FORMATS = ("ply", "pcd", *TEXT_FORMATS, "las", "laz", "obj", "off", "stl", "npy")
 """Every value ``format=`` accepts, and every format a cloud may report."""
 
-_EXTENSIONS = {name: name for name in FORMATS} | {"asc": "xyz", "ptx": "pts"}
+_EXTENSIONS = {name: name for name in FORMATS} | {"asc": "xyz"}
 _PCD_KEYS = (b"VERSION", b"FIELDS")
 _OFF_KEYS = {b"OFF", b"COFF", b"NOFF", b"CNOFF", b"STOFF", b"4OFF", b"STCOFF"}
 _OBJ_LINE = re.compile(rb"^(?:v|vn|vt|f|o|g|s|mtllib|usemtl)[ \t]", re.MULTILINE)

@@ -118,7 +118,9 @@ def read_text(source: Source) -> RawCloud:
     RawCloud
         ``points`` (n, 3) float64.
     """
-    data = bytes(source.data).translate(_SEPARATORS)
+    data = bytes(source.data)
+    if b"," in data or b";" in data or b"\t" in data:  # else spare the copy
+        data = data.translate(_SEPARATORS)
     start, width = _first_row(source, data)
     if width < 3:
         raise source.error(f"the first data row has {width} column(s), x y z need 3")
