@@ -36,17 +36,18 @@ _READERS |= {
 _CHUNK_ROWS = 1 << 20
 
 
-def _finite_rows(points: NDArray[np.float64]) -> tuple[NDArray[np.bool_], int, int]:
-    """Mask of fully finite rows, and the counts of rows with a NaN / an infinity only."""
-    keep = np.empty(len(points), dtype=np.bool_)
+def _finite_rows(points: NDArray[np.float64]) -> tuple[NDArray[np.bool_] | None, int, int]:
+    """Mask of fully finite rows (None when all are), and the rows with a NaN / an inf only."""
+    keep: NDArray[np.bool_] | None = None  # allocated at the first non-finite chunk
     for start in range(0, len(points), _CHUNK_ROWS):  # bounded temporaries for big clouds
         finite = np.isfinite(points[start : start + _CHUNK_ROWS])
         if finite.all():  # a flat reduction: ten times faster than .all(axis=1)
-            keep[start : start + _CHUNK_ROWS] = True
-        else:
-            keep[start : start + _CHUNK_ROWS] = finite[:, 0] & finite[:, 1] & finite[:, 2]
-    if keep.all():
-        return keep, 0, 0
+            continue
+        if keep is None:
+            keep = np.ones(len(points), dtype=np.bool_)
+        keep[start : start + _CHUNK_ROWS] = finite[:, 0] & finite[:, 1] & finite[:, 2]
+    if keep is None:
+        return None, 0, 0
     nan = int(np.isnan(points[~keep]).any(axis=1).sum())
     return keep, nan, int((~keep).sum()) - nan
 
@@ -104,7 +105,7 @@ def load_point_cloud(
         name = opened.name
         keep, nan, inf = _finite_rows(raw.points)
     points, dropped = raw.points, dict(raw.dropped)
-    if nan or inf:
+    if keep is not None:
         points = points[keep]
         dropped.update({reason: n for reason, n in (("nan", nan), ("inf", inf)) if n})
     if len(points) == 0:
