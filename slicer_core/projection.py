@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -62,11 +63,14 @@ def project_slab(
 
 
 def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
-    """Merge points that share a grid cell of size ``tolerance`` into their mean.
+    """Merge points closer than ``tolerance`` to an earlier point into that point's group.
 
     Step 5 of the paper deletes repeated points; virtual edges of a thick slab often
-    end a hair apart near the same point, so "repeated" here means closer than about
-    ``tolerance`` (points in one cell).
+    end a hair apart near the same point, so "repeated" here means closer than
+    ``tolerance``. Leader clustering in lexicographic order: a point joins the first
+    earlier leader within ``tolerance``, else leads a group of its own; each group is
+    replaced by its mean. Depends only on differences of points, so translating the
+    input translates the output. No chaining: groups are at most ``2 tolerance`` wide.
 
     Parameters
     ----------
@@ -75,16 +79,45 @@ def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.flo
 
     Returns
     -------
-    (j, 2) float64, j <= k
+    (j, 2) float64, j <= k, in leader order
     """
     if len(points) == 0 or tolerance <= 0:
         return points
-    cells = np.floor((points - points.min(axis=0)) / tolerance).astype(np.int64)
-    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
+    order = np.lexsort((points[:, 1], points[:, 0]))
+    ordered = np.ascontiguousarray(points[order])
+    group = _leader_groups(ordered, float(tolerance))
+    counts = np.bincount(group)
     merged = np.zeros((len(counts), 2))
-    np.add.at(merged, inverse, points)
+    np.add.at(merged, group, ordered)
     return merged / counts[:, None]
+
+
+@njit(cache=True)
+def _leader_groups(points, tolerance):  # type: ignore[no-untyped-def]
+    """Group index of each point (sorted by x) under leader clustering."""
+    n = points.shape[0]
+    group = np.empty(n, dtype=np.int64)
+    leaders = np.empty(n, dtype=np.int64)
+    count = 0
+    first = 0  # leaders before this one are more than tolerance to the left in x
+    t2 = tolerance * tolerance
+    for i in range(n):
+        while first < count and points[leaders[first], 0] < points[i, 0] - tolerance:
+            first += 1
+        found = -1
+        for j in range(first, count):
+            dx = points[i, 0] - points[leaders[j], 0]
+            dy = points[i, 1] - points[leaders[j], 1]
+            if dx * dx + dy * dy < t2:
+                found = j
+                break
+        if found < 0:
+            leaders[count] = i
+            group[i] = count
+            count += 1
+        else:
+            group[i] = found
+    return group
 
 
 def _nearest_column_neighbour(
