@@ -159,7 +159,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
                 # Every point within 2 r, from the point grid (K nearest may all lie
                 # on one side in a dense stretch).
                 reach = 4.0 * max_step * max_step
-                span = int(math.ceil(2.0 * max_step / cell))
+                span = math.ceil(2.0 * max_step / cell)
                 gi = int((pts[cur, 0] - x0) / cell)
                 gj = int((pts[cur, 1] - y0) / cell)
                 for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):

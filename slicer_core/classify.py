@@ -40,4 +40,5 @@ def classify_points(points: NDArray[np.float64], *, cluster_distance: float) -> 
     order = np.argsort(first)
     remap = np.empty_like(order)
     remap[order] = np.arange(len(order))
-    return remap[labels].astype(np.intp)
+    result: NDArray[np.intp] = remap[labels].astype(np.intp)
+    return result

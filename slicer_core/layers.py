@@ -34,7 +34,8 @@ def rotation_to_z(direction: tuple[float, float, float]) -> NDArray[np.float64]:
     sin = float(np.linalg.norm(axis))
     axis /= sin
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
+    rotation: NDArray[np.float64] = np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
+    return rotation
 
 
 def plan_heights(
