@@ -1,9 +1,10 @@
 """Read benchmark (a script, not a test): seconds and peak memory of load_point_cloud.
 
 Writes a 10M-point binary PLY (float32 x, y, z) and a 2M-line XYZ file to a temporary
-folder, then reads each in a fresh subprocess and prints the read time, the peak of
-numpy/Python allocations (tracemalloc), the growth of the resident set (ru_maxrss) and
-their ratio to the file size. Run: ``.venv/bin/python tests/benchmarks/bench_read.py``.
+folder, then reads each in fresh subprocesses and prints the best read time, the peak of
+numpy/Python allocations (tracemalloc), the growth of the resident set (the ru_maxrss
+high-water mark after the read minus VmRSS just before it) and their ratio to the file
+size. Run: ``.venv/bin/python tests/benchmarks/bench_read.py``.
 """
 
 from __future__ import annotations
@@ -21,7 +22,13 @@ _CHILD = """
 import json, resource, sys, time, tracemalloc
 from slicer_core.io import load_point_cloud
 path = sys.argv[1]
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+def current_kib():  # the resident set now (Linux); ru_maxrss is only a high-water mark
+    try:
+        with open("/proc/self/status") as status:
+            return next(int(l.split()[1]) for l in status if l.startswith("VmRSS:"))
+    except (OSError, StopIteration):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = current_kib()
 start = time.perf_counter()
 cloud = load_point_cloud(path)
 seconds = time.perf_counter() - start

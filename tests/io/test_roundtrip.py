@@ -224,3 +224,10 @@ def test_ply_with_interleaved_mixed_type_coordinates(tmp_path: Path, order: str)
     )
     path = write(tmp_path / "mixed.ply", (header + "end_header\n").encode() + rows.tobytes())
     np.testing.assert_array_equal(load_point_cloud(path).points, expected)
+
+
+def test_obj_cut_inside_its_last_vertex_line_drops_it(tmp_path: Path) -> None:
+    path = write(tmp_path / "cut.obj", b"v 1 2 3\nvn 0 0 1\nv 4 5 6\nv 7 8")
+    result = load_point_cloud(path)
+    assert result.dropped == {"truncated": 1}
+    np.testing.assert_array_equal(result.points, [[1, 2, 3], [4, 5, 6]])
