@@ -1,0 +1,266 @@
+"""Compounded projection of a slab: project_slab, merge_close, _nearest_column_neighbour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slicer_core.errors import ParameterError
+from slicer_core.projection import _nearest_column_neighbour, merge_close, project_slab
+
+METHODS = ("compound", "vertical", "virtual-edge")
+
+
+def _rows(points: np.ndarray) -> set[tuple[float, float]]:
+    return {(float(x), float(y)) for x, y in points}
+
+
+def _brute_nearest_column_neighbour(
+    queries: np.ndarray, candidates: np.ndarray, radius: float
+) -> np.ndarray:
+    result = np.full(len(queries), -1)
+    for i, query in enumerate(queries):
+        dxy = np.hypot(*(candidates[:, :2] - query[:2]).T)
+        inside = np.flatnonzero(dxy <= radius)
+        if len(inside):
+            d3 = np.linalg.norm(candidates[inside] - query, axis=1)
+            result[i] = inside[np.argmin(d3)]
+    return result
+
+
+def test_unknown_method_is_refused_by_name() -> None:
+    with pytest.raises(ParameterError, match="'sideways'"):
+        project_slab(np.zeros((2, 3)), 0.0, method="sideways", column_radius=1.0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_empty_slab_gives_no_points(method: str) -> None:
+    projected = project_slab(np.zeros((0, 3)), 1.0, method=method, column_radius=1.0)
+    assert projected.shape == (0, 2)
+
+
+@pytest.mark.parametrize(
+    ("upper", "lower", "height", "expected"),
+    [
+        ((0.0, 0.0, 1.0), (0.0, 0.0, -1.0), 0.0, (0.0, 0.0)),  # same xy
+        ((2.5, -1.0, 0.75), (2.5, -1.0, 0.25), 0.5, (2.5, -1.0)),
+        ((0.0, 0.0, 1.0), (1.0, 0.0, -1.0), 0.0, (0.5, 0.0)),  # midway
+        ((0.0, 0.0, 1.0), (1.0, 0.0, -1.0), 0.5, (0.25, 0.0)),  # a quarter of the way
+        ((1.0, 2.0, 0.5), (3.0, -2.0, -1.5), 0.0, (1.5, 1.0)),
+    ],
+)
+def test_compound_straddling_pair_meets_the_plane_on_the_edge(
+    upper: tuple[float, float, float],
+    lower: tuple[float, float, float],
+    height: float,
+    expected: tuple[float, float],
+) -> None:
+    points = np.array([upper, lower])
+    projected = project_slab(points, height, method="compound", column_radius=10.0)
+    # Both ends of the virtual edge project to its one intersection with the plane.
+    assert projected.tolist() == [list(expected)]
+
+
+def test_compound_projection_is_the_linear_interpolation() -> None:
+    rng = np.random.default_rng(5)
+    upper = np.c_[rng.uniform(-1, 1, (20, 2)), rng.uniform(0.01, 1.0, 20)]
+    lower = upper.copy()
+    lower[:, :2] += rng.uniform(-0.01, 0.01, (20, 2))
+    lower[:, 2] = -rng.uniform(0.01, 1.0, 20)
+    for p, q in zip(upper, lower, strict=True):
+        projected = project_slab(np.array([p, q]), 0.0, method="compound", column_radius=0.1)
+        t = p[2] / (p[2] - q[2])
+        # Each end computes the intersection from its own side: equal up to rounding.
+        assert 1 <= len(projected) <= 2
+        for row in projected:
+            np.testing.assert_allclose(row, p[:2] + t * (q[:2] - p[:2]), rtol=0, atol=1e-12)
+
+
+def test_compound_picks_the_nearest_column_neighbour_in_3d() -> None:
+    upper = (0.0, 0.0, 1.0)
+    near_in_3d = (0.5, 0.0, -0.1)  # farther in xy, nearer in 3D
+    near_in_xy = (0.0, 0.0, -3.0)
+    points = np.array([upper, near_in_3d, near_in_xy])
+    projected = project_slab(points, 0.0, method="compound", column_radius=1.0)
+    # upper and near_in_3d share one edge; near_in_xy's only partner is upper.
+    np.testing.assert_allclose(projected, [[0.0, 0.0], [0.5 / 1.1, 0.0]], atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("method", "expected"),
+    [
+        ("compound", [[0.05, 0.0], [5.0, 5.0]]),  # the lonely point is projected vertically
+        ("virtual-edge", [[0.05, 0.0]]),  # the lonely point has no edge: dropped
+        ("vertical", [[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]]),
+    ],
+)
+def test_point_with_an_empty_column(method: str, expected: list[list[float]]) -> None:
+    points = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, -1.0], [5.0, 5.0, 0.5]])
+    projected = project_slab(points, 0.0, method=method, column_radius=0.5)
+    np.testing.assert_allclose(projected, expected, atol=1e-15)
+
+
+def test_column_radius_is_measured_in_xy_only() -> None:
+    # The partner is 0.3 away in xy and 2 away in z: inside a column of radius 0.5,
+    # outside one of radius 0.2.
+    points = np.array([[0.0, 0.0, 1.0], [0.3, 0.0, -1.0]])
+    wide = project_slab(points, 0.0, method="virtual-edge", column_radius=0.5)
+    narrow = project_slab(points, 0.0, method="virtual-edge", column_radius=0.2)
+    np.testing.assert_allclose(wide, [[0.15, 0.0]])
+    assert narrow.shape == (0, 2)
+
+
+def test_points_on_the_same_side_never_pair() -> None:
+    points = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 2.0], [0.2, 0.0, 0.5]])
+    assert project_slab(points, 0.0, method="virtual-edge", column_radius=10.0).shape == (0, 2)
+    np.testing.assert_array_equal(
+        project_slab(points, 0.0, method="compound", column_radius=10.0), points[:, :2]
+    )
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_point_on_the_plane_is_its_own_projection(method: str) -> None:
+    points = np.array([[0.25, 0.5, 2.0]])
+    projected = project_slab(points, 2.0, method=method, column_radius=1.0)
+    assert projected.tolist() == [[0.25, 0.5]]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_vertical_keeps_xy_and_removes_exact_duplicates(method: str) -> None:
+    rng = np.random.default_rng(11)
+    xy = rng.uniform(0, 1, (50, 2))
+    points = np.c_[np.vstack([xy, xy[:10]]), np.zeros(60)]  # all on the plane, 10 repeated
+    projected = project_slab(points, 0.0, method=method, column_radius=0.01)
+    assert projected.shape == (50, 2)
+    assert _rows(projected) == _rows(xy)
+
+
+def test_vertical_ignores_the_column_and_the_height() -> None:
+    rng = np.random.default_rng(12)
+    points = rng.uniform(-1, 1, (200, 3))
+    projected = project_slab(points, 0.3, method="vertical", column_radius=1e-6)
+    assert _rows(projected) == _rows(points[:, :2])
+    assert len(projected) == 200
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_output_is_unique_and_lexicographically_sorted(method: str) -> None:
+    rng = np.random.default_rng(13)
+    points = np.c_[rng.uniform(0, 1, (300, 2)), rng.uniform(-0.05, 0.05, 300)]
+    points = np.vstack([points, points[:40]])
+    projected = project_slab(points, 0.0, method=method, column_radius=0.05)
+    assert np.array_equal(projected, np.unique(projected, axis=0))
+
+
+def test_virtual_edge_points_are_a_subset_of_compound_ones() -> None:
+    rng = np.random.default_rng(14)
+    points = np.c_[rng.uniform(0, 1, (400, 2)), rng.uniform(-0.05, 0.05, 400)]
+    compound = project_slab(points, 0.0, method="compound", column_radius=0.03)
+    edges = project_slab(points, 0.0, method="virtual-edge", column_radius=0.03)
+    assert 0 < len(edges) < len(compound)
+    assert _rows(edges) <= _rows(compound)
+
+
+def test_compound_lands_between_the_columns_of_its_endpoints() -> None:
+    # A slanted wall x = z sampled on both sides of z = 0: every virtual edge joins
+    # two points of the wall, so its intersection lies on the line x = 0.
+    rng = np.random.default_rng(15)
+    z = rng.uniform(-0.1, 0.1, 300)
+    y = rng.uniform(0, 1, 300)
+    points = np.c_[z, y, z]
+    projected = project_slab(points, 0.0, method="virtual-edge", column_radius=0.5)
+    assert len(projected) > 0
+    np.testing.assert_allclose(projected[:, 0], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_nearest_column_neighbour_matches_brute_force(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_queries, n_candidates = (int(v) for v in rng.integers(0, 60, 2))
+    queries = np.c_[rng.uniform(0, 1, (n_queries, 2)), rng.uniform(0, 0.5, n_queries)]
+    candidates = np.c_[rng.uniform(0, 1, (n_candidates, 2)), -rng.uniform(0, 0.5, n_candidates)]
+    radius = float(rng.uniform(0.01, 0.4))
+    got = _nearest_column_neighbour(queries, candidates, radius)
+    assert got.shape == (n_queries,)
+    np.testing.assert_array_equal(got, _brute_nearest_column_neighbour(queries, candidates, radius))
+
+
+def test_nearest_column_neighbour_beyond_many_closer_3d_points() -> None:
+    # Tall slab, narrow column: dozens of 3D-nearer candidates lie outside the column,
+    # so k must grow several times before the column neighbour is reached.
+    rng = np.random.default_rng(21)
+    queries = np.c_[rng.uniform(0, 10, (50, 2)), rng.uniform(0, 0.01, 50)]
+    candidates = np.c_[rng.uniform(0, 10, (800, 2)), -rng.uniform(0, 5, 800)]
+    got = _nearest_column_neighbour(queries, candidates, 0.2)
+    np.testing.assert_array_equal(got, _brute_nearest_column_neighbour(queries, candidates, 0.2))
+    assert (got >= 0).any() and (got < 0).any()
+
+
+@pytest.mark.parametrize(("n_queries", "n_candidates"), [(0, 5), (5, 0), (0, 0), (3, 1)])
+def test_nearest_column_neighbour_small_inputs(n_queries: int, n_candidates: int) -> None:
+    queries = np.c_[np.zeros((n_queries, 2)), np.ones(n_queries)]
+    candidates = np.c_[np.zeros((n_candidates, 2)), -np.ones(n_candidates)]
+    got = _nearest_column_neighbour(queries, candidates, 0.1)
+    expected = 0 if n_candidates else -1
+    assert got.tolist() == [expected] * n_queries
+
+
+def test_merge_close_replaces_a_group_by_its_mean() -> None:
+    points = np.array([[0.0, 0.0], [0.2, 0.4], [0.4, 0.2], [5.0, 5.0]])
+    merged = merge_close(points, 1.0)
+    np.testing.assert_allclose(
+        merged[np.lexsort(merged.T[::-1])], [[0.2, 0.2], [5.0, 5.0]], atol=1e-15
+    )
+
+
+@pytest.mark.parametrize("tolerance", [0.0, -1.0])
+def test_merge_close_without_tolerance_keeps_everything(tolerance: float) -> None:
+    points = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]])
+    assert merge_close(points, tolerance) is points
+
+
+def test_merge_close_of_no_points() -> None:
+    assert merge_close(np.zeros((0, 2)), 0.5).shape == (0, 2)
+
+
+def test_merge_close_keeps_points_farther_apart_than_the_tolerance() -> None:
+    rng = np.random.default_rng(31)
+    grid = np.stack(np.meshgrid(np.arange(10.0), np.arange(10.0)), axis=-1).reshape(-1, 2)
+    merged = merge_close(grid[rng.permutation(len(grid))], 0.99)
+    assert _rows(merged) == _rows(grid)
+
+
+def test_merge_close_merges_each_near_pair() -> None:
+    rng = np.random.default_rng(32)
+    grid = np.stack(np.meshgrid(np.arange(10.0), np.arange(10.0)), axis=-1).reshape(-1, 2)
+    partners = grid + rng.uniform(-0.1, 0.1, grid.shape)
+    merged = merge_close(np.vstack([grid, partners]), 0.25)
+    assert len(merged) == len(grid)
+    merged = merged[np.lexsort(merged.T[::-1])]
+    expected = (grid + partners) / 2
+    np.testing.assert_allclose(merged, expected[np.lexsort(expected.T[::-1])], atol=1e-12)
+
+
+def test_merge_close_does_not_chain() -> None:
+    # Points 0.4 apart on a line, tolerance 1: chaining would merge all 30 into one.
+    line = np.c_[np.arange(30) * 0.4, np.zeros(30)]
+    merged = merge_close(line, 1.0)
+    assert 1 < len(merged) < len(line)
+    assert np.all(np.diff(np.sort(merged[:, 0])) > 0.5)
+
+
+def test_merge_close_is_translation_covariant() -> None:
+    # Coordinates on a 1/64 grid and an integer shift: every difference is exact.
+    rng = np.random.default_rng(33)
+    points = np.unique(rng.integers(0, 640, (400, 2)) / 64.0, axis=0)
+    shift = np.array([1000.0, -37.0])
+    merged = merge_close(points, 0.3)
+    shifted = merge_close(points + shift, 0.3)
+    assert len(merged) < len(points)
+    assert len(shifted) == len(merged)
+    np.testing.assert_allclose(
+        shifted[np.lexsort(shifted.T[::-1])] - shift,
+        merged[np.lexsort(merged.T[::-1])],
+        rtol=0,
+        atol=1e-9,
+    )
