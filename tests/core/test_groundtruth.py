@@ -5,13 +5,25 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 import trimesh
+from shapely.geometry.base import BaseGeometry
 
 from slicer_core.parameters import SliceParameters
 from slicer_core.pipeline import slice_point_cloud
-from slicer_core.result import SliceResult
-from tests.groundtruth import Case, Summary, build_case, evaluate, load_model
+from slicer_core.result import Contour, Layer, LayerError, SliceResult
+from tests.groundtruth import (
+    Case,
+    Summary,
+    build_case,
+    evaluate,
+    load_mesh,
+    load_model,
+    mesh_sections,
+    polygons_of,
+    ring_count,
+)
 
 pytestmark = [pytest.mark.slow, pytest.mark.data]
 
@@ -117,3 +129,51 @@ def test_compound_beats_vertical_on_cat(shared_data: Path) -> None:
     )
     print(f"\n{figures}")
     assert errors["compound"] < errors["vertical"], figures
+
+
+# The harness itself: exact sections and scores must be right before they judge anything.
+
+
+@pytest.mark.parametrize(
+    ("file", "up", "fractions", "rings"),
+    [
+        ("horse.ply", 2, (0.10, 0.25, 0.50, 0.75), (4, 4, 1, 2)),
+        ("fertility.off", 1, (0.25, 0.50, 0.75), (1, 3, 4)),
+        ("featuretype.stl", 2, (0.25, 0.50, 0.75), (10, 10, 1)),
+    ],
+)
+def test_exact_sections_agree_with_the_manifest(
+    shared_data: Path, file: str, up: int, fractions: tuple[float, ...], rings: tuple[int, ...]
+) -> None:
+    mesh = load_mesh(shared_data / file, up=up)
+    low, high = mesh.bounds[:, 2]
+    sections = mesh_sections(mesh, [low + f * (high - low) for f in fractions])
+    assert tuple(ring_count(s) for s in sections) == rings
+
+
+def test_scores_of_the_truth_itself_and_of_a_shrunk_truth(shared_data: Path) -> None:
+    case = build_case(
+        load_model(shared_data, "fertility"), name="fertility", points=20_000, layers=10
+    )
+
+    def as_layers(regions: list[BaseGeometry]) -> list[Layer]:
+        layers = []
+        for index, (z, region) in enumerate(zip(case.heights, regions, strict=True)):
+            contours = [
+                Contour(np.asarray(ring.coords)[:-1], True, hole, 0.0, 0)
+                for polygon in polygons_of(region)
+                for ring, hole in [(polygon.exterior, False)]
+                + [(r, True) for r in polygon.interiors]
+            ]
+            layers.append(Layer(index, float(z), 0, tuple(contours), LayerError(None, None)))
+        return layers
+
+    itself = evaluate(as_layers(case.truths), case.truths, case.spacing, heights=case.heights)
+    assert itself.mean_iou == pytest.approx(1.0)
+    assert itself.count_match == 1.0
+    assert itself.boundary_distance == pytest.approx(0.0, abs=1e-9)
+    shrunk = [t.buffer(-case.spacing, join_style="mitre") for t in case.truths]
+    smaller = evaluate(as_layers(shrunk), case.truths, case.spacing)
+    assert smaller.boundary_distance == pytest.approx(1.0, abs=0.02)
+    assert smaller.truth_distance == pytest.approx(1.0, abs=0.05)
+    assert 0.8 < smaller.mean_iou < 0.99
