@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,6 +99,24 @@ def _xyz_columns(source: Source, vertex: _Element) -> list[int]:
     return [names.index(axis) for axis in "xyz"]
 
 
+def _walk_row(
+    source: Source, offset: int, element: _Element, order: str
+) -> tuple[int, list[tuple[int, np.dtype[np.generic], int]]]:
+    """The end of the row at ``offset`` and its lists as (offset in row, length type, length)."""
+    data, position, lists = source.data, offset, []
+    for prop in element.properties:
+        if prop.count_type is None:
+            position += np.dtype(prop.type).itemsize
+            continue
+        length_type = np.dtype(order + prop.count_type)
+        if position + length_type.itemsize > len(data):
+            raise source.error(f"the PLY body ends inside the {element.name!r} element")
+        length = int(np.frombuffer(data, length_type, count=1, offset=position)[0])
+        lists.append((position - offset, length_type, length))
+        position += length_type.itemsize + max(length, 0) * np.dtype(prop.type).itemsize
+    return position, lists
+
+
 def _skip_binary(source: Source, offset: int, element: _Element, order: str) -> int:
     """The offset just past ``element`` in a binary body."""
     data, remaining = source.data, len(source.data) - offset
@@ -110,16 +127,23 @@ def _skip_binary(source: Source, offset: int, element: _Element, order: str) -> 
         return offset + size
     if element.count > remaining:  # every row holds at least one byte
         raise source.error(f"the PLY body ends inside the {element.name!r} element")
-    for _ in range(element.count):  # list rows vary in size: walk them (rare before vertex)
-        for prop in element.properties:
-            if prop.count_type is None:
-                offset += np.dtype(prop.type).itemsize
-                continue
-            code = order + np.dtype(prop.count_type).char
-            if offset + struct.calcsize(code) > len(data):
-                raise source.error(f"the PLY body ends inside the {element.name!r} element")
-            (length,) = struct.unpack_from(code, data, offset)
-            offset += struct.calcsize(code) + int(length) * np.dtype(prop.type).itemsize
+    if element.count == 0:
+        return offset
+    # fast path: every row has the lists of the first one (all triangles, say), checked
+    # with one strided view per list instead of a Python loop over the rows
+    end, lists = _walk_row(source, offset, element, order)
+    stride = end - offset
+    if stride > 0 and offset + stride * element.count <= len(data):
+        uniform = all(
+            bool((np.ndarray((element.count,), kind, data, offset + at, (stride,)) == length).all())
+            for at, kind, length in lists
+        )
+        if uniform:
+            return offset + stride * element.count
+    for _ in range(element.count):  # rows of varying size: walk them (rare before vertex)
+        offset, _lists = _walk_row(source, offset, element, order)
+        if offset > len(data):
+            break
     if offset > len(data):
         raise source.error(f"the PLY body ends inside the {element.name!r} element")
     return offset

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import struct
 from pathlib import Path
 
 import laspy
@@ -231,3 +232,25 @@ def test_obj_cut_inside_its_last_vertex_line_drops_it(tmp_path: Path) -> None:
     result = load_point_cloud(path)
     assert result.dropped == {"truncated": 1}
     np.testing.assert_array_equal(result.points, [[1, 2, 3], [4, 5, 6]])
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_ply_with_mixed_polygons_before_the_vertices(tmp_path: Path, order: str) -> None:
+    faces = [[0, 1, 2], [0, 1, 2, 3], [3, 2, 1], [0, 1, 2, 3, 4]]
+    encoding = {"<": "binary_little_endian", ">": "binary_big_endian"}[order]
+    header = (
+        f"ply\nformat {encoding} 1.0\nelement face {len(faces)}\nproperty uchar n\n"
+        "property list uchar int vertex_indices\nproperty short tag\n"
+        f"element vertex {len(AS_FLOAT32)}\n"
+        "property float x\nproperty float y\nproperty float z\nend_header\n"
+    )
+    # the list comes first in the row, the scalar after: write rows in that order
+    body = b"".join(
+        struct.pack(f"{order}B", 9)
+        + struct.pack(f"{order}B{len(face)}i", len(face), *face)
+        + struct.pack(f"{order}h", 7)
+        for face in faces
+    )
+    vertices = AS_FLOAT32.astype(order + "f4").tobytes()
+    path = write(tmp_path / "polygons.ply", header.encode() + body + vertices)
+    np.testing.assert_array_equal(load_point_cloud(path).points, AS_FLOAT32)
