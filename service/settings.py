@@ -44,6 +44,7 @@ class Settings(BaseSettings):
     )
     lease_s: float = Field(30.0, gt=0, description="Lease of a running job; renewed by heartbeat.")
     cancel_grace_s: float = Field(1.0, ge=0, description="Wait before terminating a cancelled job.")
+    job_nice: int = Field(10, ge=0, le=19, description="Niceness of job processes (API first).")
     poll_interval_s: float = Field(0.1, gt=0, description="Supervisor loop period.")
     retry_after_s: int = Field(5, ge=1, description="Retry-After of a 429.")
     test_hooks: bool = Field(

@@ -1,4 +1,8 @@
-"""Dependencies of the routes, as ``Annotated`` aliases; everything comes from ``app.state``."""
+"""Dependencies of the routes, as ``Annotated`` aliases; everything comes from ``app.state``.
+
+They are ``async`` because they never block: FastAPI runs them on the event loop instead
+of hopping to a worker thread for each one.
+"""
 
 from __future__ import annotations
 
@@ -19,37 +23,37 @@ from service.store import JobStore
 from service.workers.supervisor import Supervisor
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     store: JobStore = request.app.state.store
     return store
 
 
-def get_layout(request: Request) -> Layout:
+async def get_layout(request: Request) -> Layout:
     layout: Layout = request.app.state.layout
     return layout
 
 
-def get_metrics(request: Request) -> Metrics:
+async def get_metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 
 
-def get_supervisor(request: Request) -> Supervisor | None:
+async def get_supervisor(request: Request) -> Supervisor | None:
     supervisor: Supervisor | None = request.app.state.supervisor
     return supervisor
 
 
-def get_process_context(request: Request) -> BaseContext:
+async def get_process_context(request: Request) -> BaseContext:
     context: BaseContext = request.app.state.process_context
     return context
 
 
-def get_inspect_limiter(request: Request) -> anyio.CapacityLimiter:
+async def get_inspect_limiter(request: Request) -> anyio.CapacityLimiter:
     limiter: anyio.CapacityLimiter = request.app.state.inspect_limiter
     return limiter
 
@@ -65,7 +69,7 @@ InspectLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inspect_limiter
 _bearer = HTTPBearer(auto_error=False, description="One of the keys in SLICER_API_KEYS.")
 
 
-def get_owner(
+async def get_owner(
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import time
 import traceback
@@ -44,11 +45,14 @@ class JobSpec:
     parameters: dict[str, Any]
     max_layers: int
     input_name: str = "input"
+    nice: int = 0
     hooks: str | None = None
 
 
 def run_job(spec: JobSpec) -> None:
     """Entry point of a job process; every outcome is committed conditionally on the attempt."""
+    if spec.nice:
+        os.nice(spec.nice)  # slicing yields the CPU to the API process
     store = JobStore(spec.database_url)
     layout = Layout(Path(spec.data_dir))
     folder = layout.attempt_dir(spec.job_id, spec.attempt)

@@ -249,6 +249,7 @@ class Supervisor:
             parameters=record.parameter_values,
             max_layers=self.settings.max_layers,
             input_name=record.input_name,
+            nice=self.settings.job_nice,
             hooks=record.test_hook if self.settings.test_hooks else None,
         )
         process = self._context.Process(
