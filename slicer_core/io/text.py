@@ -119,6 +119,7 @@ def read_text(source: Source) -> RawCloud:
         ``points`` (n, 3) float64.
     """
     data = bytes(source.data)
+    source.release(0, len(data))  # the copy is what is parsed: drop the mapped pages
     if b"," in data or b";" in data or b"\t" in data:  # else spare the copy
         data = data.translate(_SEPARATORS)
     start, width = _first_row(source, data)
