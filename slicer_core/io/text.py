@@ -15,6 +15,10 @@ from slicer_core.io._source import RawCloud, Source
 # the row and column of a bad value; separators are normalised to spaces beforehand
 # with one bytes.translate, so no Python code runs per line.
 _SEPARATORS = bytes.maketrans(b",;\t", b"   ")
+# with semicolons between values, a comma is a decimal mark ("1,5;2,25;3"), as Excel
+# writes CSV in locales with a decimal comma
+_DECIMAL_COMMA = bytes.maketrans(b",;\t", b".  ")
+_SAMPLE = 1 << 16
 _MAX_HEADER_LINES = 5
 
 
@@ -108,7 +112,8 @@ def _first_row(source: Source, data: bytes) -> tuple[int, int]:
 def read_text(source: Source) -> RawCloud:
     """Read an XYZ / TXT / CSV / PTS table: x, y, z are the first three columns.
 
-    Separators may be whitespace, commas, semicolons or tabs; up to five header lines
+    Separators may be whitespace, commas, semicolons or tabs (with semicolons, a comma
+    is read as a decimal mark: ``1,5;2,25;3``); up to five header lines
     (column titles, the PTS point count) and ``#`` comments are skipped; further columns
     (colour, intensity, normals) are ignored. A last line without a newline that has
     fewer columns than the first row (a cut download) is dropped as ``"truncated"``.
@@ -120,7 +125,10 @@ def read_text(source: Source) -> RawCloud:
     """
     data = bytes(source.data)
     source.release(0, len(data))  # the copy is what is parsed: drop the mapped pages
-    if b"," in data or b";" in data or b"\t" in data:  # else spare the copy
+    sample = data[:_SAMPLE]
+    if b";" in sample and b"," in sample:
+        data = data.translate(_DECIMAL_COMMA)
+    elif b"," in data or b";" in data or b"\t" in data:  # else spare the copy
         data = data.translate(_SEPARATORS)
     start, width = _first_row(source, data)
     if width < 3:

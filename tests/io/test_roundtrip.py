@@ -254,3 +254,10 @@ def test_ply_with_mixed_polygons_before_the_vertices(tmp_path: Path, order: str)
     vertices = AS_FLOAT32.astype(order + "f4").tobytes()
     path = write(tmp_path / "polygons.ply", header.encode() + body + vertices)
     np.testing.assert_array_equal(load_point_cloud(path).points, AS_FLOAT32)
+
+
+def test_semicolon_table_with_decimal_commas(tmp_path: Path) -> None:
+    path = write(tmp_path / "excel.csv", b"x;y;z\n1,5;-2,25;3\n0,125;4;-1e-3\n")
+    np.testing.assert_array_equal(
+        load_point_cloud(path).points, [[1.5, -2.25, 3], [0.125, 4, -1e-3]]
+    )
