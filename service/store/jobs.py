@@ -303,6 +303,10 @@ class JobStore:
         Returns the new status, or None when the attempt was no longer current.
         """
         running = (jobs.c.status == JobStatus.RUNNING.value, jobs.c.attempt == attempt)
+        if self._finish(
+            job_id, attempt, JobStatus.CANCELLED, jobs.c.cancel_requested_at.is_not(None)
+        ):
+            return JobStatus.CANCELLED  # cancel was asked while nobody ran it: no retry
         if attempt < max_attempts:
             retried = self._update(
                 job_id,
@@ -380,10 +384,13 @@ class JobStore:
         """Mark the running attempt cancelled; False if it is stale."""
         return self._finish(job_id, attempt, JobStatus.CANCELLED)
 
-    def _finish(self, job_id: str, attempt: int, status: JobStatus, **values: Any) -> bool:
+    def _finish(
+        self, job_id: str, attempt: int, status: JobStatus, *conditions: Any, **values: Any
+    ) -> bool:
         now = time.time()
         return self._update(
             job_id,
+            *conditions,
             jobs.c.status.in_(sources_of(status)),
             jobs.c.status == JobStatus.RUNNING.value,
             jobs.c.attempt == attempt,

@@ -152,3 +152,11 @@ def _values(**values: Any) -> dict[str, Any]:
         "input_sha256": "0" * 64,
         **values,
     }
+
+
+def test_a_lost_attempt_of_a_cancelled_job_is_not_retried(store: JobStore) -> None:
+    job_id = new_job(store)
+    store.claim_next("a", 10)
+    store.request_cancel(job_id)
+    status = store.retry_or_fail(job_id, 1, max_attempts=3, error_type="X", detail="died")
+    assert status == JobStatus.CANCELLED

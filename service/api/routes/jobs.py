@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import uuid
+from functools import partial
 from typing import Annotated, Any
 
 import anyio
@@ -106,8 +107,9 @@ async def create_job(
     ] = None,
 ) -> JobPublic:
     """Stream the upload to disk, check it reads, and queue a job (``202``, ``Location``)."""
-    earlier = store.find_idempotent(owner, idempotency_key) if idempotency_key else None
-    if earlier is None and store.queued_count() >= settings.max_queued:
+    run = anyio.to_thread.run_sync  # store calls block: keep them off the event loop
+    earlier = await run(store.find_idempotent, owner, idempotency_key) if idempotency_key else None
+    if earlier is None and await run(store.queued_count) >= settings.max_queued:
         raise ProblemError(
             429,
             f"{settings.max_queued} jobs are already queued; retry later",
@@ -157,14 +159,14 @@ async def create_job(
             "input_sha256": upload.sha256,
         }
         if idempotency_key is None:
-            record, created = store.create(**values), True
+            record, created = await run(partial(store.create, **values)), True
         else:
             try:
-                record, created = store.create_idempotent(**values)
+                record, created = await run(partial(store.create_idempotent, **values))
             except IntegrityError:
                 raise _conflicting_key() from None
         if not created:
-            layout.remove_job(job_id)
+            await run(layout.remove_job, job_id)
             if record.request_fingerprint != digest:
                 raise _conflicting_key()
             return _accepted(record, response, replayed=True)
