@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-from multiprocessing.context import BaseContext
+from multiprocessing.context import ForkServerContext
 from typing import Annotated
 
 import anyio
@@ -48,8 +48,8 @@ async def get_supervisor(request: Request) -> Supervisor | None:
     return supervisor
 
 
-async def get_process_context(request: Request) -> BaseContext:
-    context: BaseContext = request.app.state.process_context
+async def get_process_context(request: Request) -> ForkServerContext:
+    context: ForkServerContext = request.app.state.process_context
     return context
 
 
@@ -63,7 +63,7 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 LayoutDep = Annotated[Layout, Depends(get_layout)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 SupervisorDep = Annotated[Supervisor | None, Depends(get_supervisor)]
-ProcessContextDep = Annotated[BaseContext, Depends(get_process_context)]
+ProcessContextDep = Annotated[ForkServerContext, Depends(get_process_context)]
 InspectLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inspect_limiter)]
 
 _bearer = HTTPBearer(auto_error=False, description="One of the keys in SLICER_API_KEYS.")

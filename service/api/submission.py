@@ -6,7 +6,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
-from multiprocessing.context import BaseContext
+from multiprocessing.context import ForkServerContext
 from pathlib import Path
 from typing import Any
 
@@ -85,7 +85,7 @@ def fingerprint(sha256: str, parameters: JobCreate, hook: str | None) -> str:
 
 
 async def inspect_upload(
-    context: BaseContext,
+    context: ForkServerContext,
     path: Path,
     parameters: JobCreate,
     *,
@@ -107,7 +107,7 @@ async def inspect_upload(
 
 
 def _inspect_blocking(
-    context: BaseContext, path: Path, direction: tuple[float, float, float], timeout: float
+    context: ForkServerContext, path: Path, direction: tuple[float, float, float], timeout: float
 ) -> tuple[Any, ...]:
     receiver, sender = context.Pipe(duplex=False)
     process = context.Process(

@@ -117,7 +117,7 @@ class JobStore:
             row = conn.execute(statement).first()
         return JobRecord.from_row(row) if row is not None else None
 
-    def list(
+    def page(
         self, *, owner_key: str, limit: int, offset: int, status: JobStatus | None = None
     ) -> tuple[list[JobRecord], int]:
         """A page of the owner's jobs, newest first, and the total count."""

@@ -12,7 +12,7 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from multiprocessing.context import BaseContext
+from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
 
 from service.files import Layout
@@ -25,9 +25,10 @@ log = logging.getLogger("slicer.supervisor")
 PRELOAD = ["service.workers.runner", "service.workers.inspect", "service.workers.warmup"]
 
 
-def process_context() -> BaseContext:
+def process_context() -> ForkServerContext:
     """The multiprocessing context of job processes: forkserver, modules preloaded."""
     context = multiprocessing.get_context("forkserver")
+    assert isinstance(context, ForkServerContext)
     context.set_forkserver_preload(PRELOAD)
     return context
 

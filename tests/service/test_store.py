@@ -133,7 +133,7 @@ def test_list_is_newest_first_paginated_and_per_owner(store: JobStore) -> None:
         ids.append(new_job(store, owner_key="alice"))
         time.sleep(0.005)
     new_job(store, owner_key="bob")
-    page, count = store.list(owner_key="alice", limit=2, offset=1)
+    page, count = store.page(owner_key="alice", limit=2, offset=1)
     assert count == 5
     assert [r.id for r in page] == [ids[3], ids[2]]
     assert store.get(ids[0], owner_key="bob") is None

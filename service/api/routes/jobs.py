@@ -190,7 +190,7 @@ def list_jobs(
     status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
 ) -> JobsPublic:
     """The caller's jobs, newest first, one page at a time."""
-    records, count = store.list(owner_key=owner, limit=limit, offset=offset, status=status)
+    records, count = store.page(owner_key=owner, limit=limit, offset=offset, status=status)
     return JobsPublic(data=[JobPublic.from_record(r) for r in records], count=count)
 
 
