@@ -1,5 +1,4 @@
-"""The composed pipeline: slice_point_cloud (validation, progress, limits, build direction)
-and the automatic parameters it resolves (resolve_parameters)."""
+"""The composed pipeline, slice_point_cloud, and the automatic parameters it resolves."""
 
 from __future__ import annotations
 
