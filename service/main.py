@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import multiprocessing.forkserver
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -48,6 +49,10 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         app.state.process_context = context
         app.state.supervisor = supervisor
         app.state.inspect_limiter = anyio.CapacityLimiter(max(2, settings.workers))
+        # startup objects (numpy, numba, pydantic schemas) never die: keep them out of the
+        # collector's full passes, which otherwise stall every request for ~0.1 s
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:
