@@ -139,7 +139,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
         chosen = -1
-        for attempt in range(3):
+        for attempt in range(5):
             # First the K nearest within r, then all within 2 r, then hairpins; when none
             # gives an admissible step the walk backs out of the dead end instead of
             # jumping far (a long chord cuts the shape).
@@ -158,8 +158,10 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
             else:
                 # Every point within 2 r, from the point grid (K nearest may all lie
                 # on one side in a dense stretch).
-                reach = 4.0 * max_step * max_step
-                span = math.ceil(2.0 * max_step / cell)
+                # 2 r, 4 r, 8 r, then 8 r with hairpins.
+                radius = max_step * 2.0 ** min(attempt, 3)
+                reach = radius * radius
+                span = math.ceil(radius / cell)
                 gi = int((pts[cur, 0] - x0) / cell)
                 gj = int((pts[cur, 1] - y0) / cell)
                 for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
@@ -181,7 +183,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
                 angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
                 if angle < 0.0:
                     angle += 2.0 * math.pi
-                if attempt < 2 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
+                if attempt < 4 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
                     # A hairpin walks back over ground already passed: allowed only in
                     # the last try, after every other candidate within 2 r (the tip of
                     # a thin spike or of an open arc needs one).
@@ -255,6 +257,18 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
         path[length] = chosen
         length += 1
         used[chosen] = True
+        # Absorb the points within epsilon of the new vertex: stepping between them
+        # would zigzag inside a clump and wall the walk in with its own tiny edges.
+        for j in range(k_max):
+            c = neighbors[chosen, j]
+            if c < 0:
+                break
+            dxs = pts[c, 0] - pts[chosen, 0]
+            dys = pts[c, 1] - pts[chosen, 1]
+            if dxs * dxs + dys * dys > stop2:
+                break
+            if c != seed:
+                used[c] = True
         dxs = pts[chosen, 0] - pts[seed, 0]
         dys = pts[chosen, 1] - pts[seed, 1]
         d2 = dxs * dxs + dys * dys

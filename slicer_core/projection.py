@@ -38,12 +38,28 @@ def project_slab(
     (k, 2) float64
         Unique projected points, lexicographically sorted.
     """
-    if method not in ("compound", "vertical", "virtual-edge"):
-        raise ParameterError(f"unknown projection method {method!r}")
+    projected, kept = project_points(points, height, method=method, column_radius=column_radius)
     if len(points) == 0:
         return np.zeros((0, 2))
-    if method == "vertical":
-        return np.unique(points[:, :2], axis=0)
+    return np.unique(projected[kept], axis=0)
+
+
+def project_points(
+    points: NDArray[np.float64], height: float, *, method: str, column_radius: float
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Project every point of a slab, keeping the correspondence (see ``project_slab``).
+
+    Returns
+    -------
+    projected : (m, 2) float64
+        Row i is the projection of ``points[i]``.
+    kept : (m,) bool
+        False for the points ``virtual-edge`` drops (empty column neighbourhood).
+    """
+    if method not in ("compound", "vertical", "virtual-edge"):
+        raise ParameterError(f"unknown projection method {method!r}")
+    if len(points) == 0 or method == "vertical":
+        return np.ascontiguousarray(points[:, :2]), np.ones(len(points), dtype=np.bool_)
     dz = points[:, 2] - height
     upper = np.flatnonzero(dz > 0)
     lower = np.flatnonzero(dz < 0)
@@ -58,8 +74,8 @@ def project_slab(
         projected[side[found]] = p[:, :2] + t[:, None] * (q[:, :2] - p[:, :2])
         has_edge[side[found]] = True
     if method == "virtual-edge":
-        projected = projected[has_edge]
-    return np.unique(projected, axis=0)
+        return projected, has_edge
+    return projected, np.ones(len(points), dtype=np.bool_)
 
 
 def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
@@ -81,15 +97,31 @@ def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.flo
     -------
     (j, 2) float64, j <= k, in leader order
     """
+    return merge_groups(points, tolerance)[0]
+
+
+def merge_groups(
+    points: NDArray[np.float64], tolerance: float
+) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """``merge_close`` that also says where each input point went.
+
+    Returns
+    -------
+    merged : (j, 2) float64
+    group : (k,) intp
+        Row of ``merged`` that replaced ``points[i]``.
+    """
     if len(points) == 0 or tolerance <= 0:
-        return points
+        return points, np.arange(len(points), dtype=np.intp)
     order = np.lexsort((points[:, 1], points[:, 0]))
     ordered = np.ascontiguousarray(points[order])
-    group = _leader_groups(ordered, float(tolerance))
-    counts = np.bincount(group)
+    group_sorted = _leader_groups(ordered, float(tolerance))
+    counts = np.bincount(group_sorted)
     merged = np.zeros((len(counts), 2))
-    np.add.at(merged, group, ordered)
-    return merged / counts[:, None]
+    np.add.at(merged, group_sorted, ordered)
+    group = np.empty(len(points), dtype=np.intp)
+    group[order] = group_sorted
+    return merged / counts[:, None], group
 
 
 @njit(cache=True)
