@@ -42,6 +42,7 @@ def trace_contour(
     neighbors: int,
     max_step: float,
     stop_distance: float,
+    min_width: float = 0.0,
 ) -> TracedRing:
     """Trace the outer boundary of one class of projected points.
 
@@ -66,6 +67,9 @@ def trace_contour(
         by steps shorter than r, so a step that long always exists).
     stop_distance : float
         epsilon of Algorithm 1.
+    min_width : float
+        A closed ring thinner than this on average (twice its area over its
+        perimeter) is a sliver around an open arc or a stray clump, returned open.
 
     Returns
     -------
@@ -87,7 +91,7 @@ def trace_contour(
         path, status = _trace_kernel.trace(
             points, table, k, float(max_step), float(stop_distance), cell, _MIN_TURN
         )
-        attempt = _judge(points, points[path], status, max_step)
+        attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
             return attempt
         k = min(k_max, 2 * k)  # a wrong ring or a stall: look wider and walk again
@@ -95,7 +99,11 @@ def trace_contour(
 
 
 def _judge(
-    points: NDArray[np.float64], ring: NDArray[np.float64], status: int, max_step: float
+    points: NDArray[np.float64],
+    ring: NDArray[np.float64],
+    status: int,
+    max_step: float,
+    min_width: float,
 ) -> TracedRing:
     """Accept a closed walk only if it is a simple ring that encloses its class."""
     if status == _trace_kernel.STALLED:
@@ -107,6 +115,9 @@ def _judge(
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
     polygon = shapely.Polygon(ring)
+    width = 2.0 * polygon.area / polygon.length
+    if width < min_width:
+        return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
     outside = ~shapely.contains_xy(polygon, points[:, 0], points[:, 1])
     if outside.any():
         starts, ends = ring, np.roll(ring, -1, axis=0)

@@ -26,6 +26,8 @@ MERGE_SPACINGS = 0.25
 # A hole whose class points lie deeper than this (median, in spacings) inside its ring
 # is a filled patch, not a wall.
 PATCH_DEPTH_SPACINGS = 2.0
+# A closed ring thinner on average than this (in spacings) is a sliver, not a section.
+SLIVER_SPACINGS = 1.0
 _PATCH = "a filled patch inside another contour (a surface lying in the slab), not a wall"
 
 
@@ -119,6 +121,7 @@ def _slice_layer(
                 neighbors=params.neighbors,
                 max_step=params.cluster_distance,
                 stop_distance=params.stop_distance,
+                min_width=SLIVER_SPACINGS * params.point_spacing,
             )
             if traced.closed:
                 closed_rings.append(traced.points)
