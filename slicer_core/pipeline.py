@@ -14,7 +14,7 @@ from slicer_core.contour import trace_contour
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
-from slicer_core.projection import merge_close, project_slab
+from slicer_core.projection import merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing
 from slicer_core.topology import nest_rings, signed_area
@@ -28,7 +28,9 @@ MERGE_SPACINGS = 0.25
 PATCH_DEPTH_SPACINGS = 2.0
 # A closed ring thinner on average than this (in spacings) is a sliver, not a section.
 SLIVER_SPACINGS = 1.0
-_PATCH = "a filled patch inside another contour (a surface lying in the slab), not a wall"
+# ... and one with fewer virtual-edge points than this share bounds no section.
+PATCH_EDGE_SHARE = 0.1
+_PATCH = "a filled patch (a surface lying in the slab), not a section of a wall"
 
 
 def slice_point_cloud(
@@ -106,16 +108,14 @@ def _validated(points: NDArray[np.float64]) -> NDArray[np.float64]:
 def _slice_layer(
     index: int, height: float, slab: NDArray[np.float64], params: ResolvedParameters
 ) -> Layer:
-    projected = project_slab(slab, height, method=params.method, column_radius=params.column_radius)
-    projected = merge_close(projected, MERGE_SPACINGS * params.point_spacing)
-    closed_rings: list[NDArray[np.float64]] = []
-    members_of: list[NDArray[np.float64]] = []
+    projected, on_edge = _projected_points(slab, height, params)
+    rings: list[NDArray[np.float64]] = []
+    members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
     if len(projected):
         labels = classify_points(projected, cluster_distance=params.cluster_distance)
         order = np.argsort(labels, kind="stable")
-        bounds = np.flatnonzero(np.diff(labels[order])) + 1
-        for members in np.split(order, bounds):
+        for members in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
             traced = trace_contour(
                 projected[members],
                 neighbors=params.neighbors,
@@ -124,35 +124,58 @@ def _slice_layer(
                 min_width=SLIVER_SPACINGS * params.point_spacing,
             )
             if traced.closed:
-                closed_rings.append(traced.points)
-                members_of.append(projected[members])
+                rings.append(traced.points)
+                members_of.append(members)
             else:
                 open_contours.append(
                     Contour(_frozen(traced.points), False, False, 0.0, len(members), traced.reason)
                 )
-    oriented, holes = nest_rings(closed_rings)
-    patches = [
-        i
-        for i, hole in enumerate(holes)
-        if hole and _is_patch(members_of[i], oriented[i], params.point_spacing)
-    ]
-    if patches:
-        # A filled patch inside a contour is a surface lying in the slab (vertically
-        # projected), not a wall: it bounds no hole. Report it open and nest again.
-        for i in patches:
-            open_contours.append(
-                Contour(_frozen(oriented[i]), False, False, 0.0, len(members_of[i]), _PATCH)
-            )
-        keep = [i for i in range(len(oriented)) if i not in set(patches)]
-        closed_rings = [closed_rings[i] for i in keep]
+    oriented, holes = nest_rings(rings)
+    # A filled patch is a surface lying in the slab, not a wall crossing the plane: it
+    # bounds no hole, and with (almost) no virtual edge in it no section either.
+    # Such rings are reported open, and the rest nested again.
+    drop = set()
+    for i, (ring, hole) in enumerate(zip(oriented, holes, strict=True)):
+        members = members_of[i]
+        if not _is_patch(projected[members], ring, params.point_spacing):
+            continue
+        edge_share = float(on_edge[members].mean())
+        if hole or (params.method != "vertical" and edge_share < PATCH_EDGE_SHARE):
+            drop.add(i)
+            open_contours.append(Contour(_frozen(ring), False, False, 0.0, len(members), _PATCH))
+    if drop:
+        keep = [i for i in range(len(rings)) if i not in drop]
+        rings = [rings[i] for i in keep]
         members_of = [members_of[i] for i in keep]
-        oriented, holes = nest_rings(closed_rings)
+        oriented, holes = nest_rings(rings)
     contours = [
         Contour(_frozen(ring), True, hole, signed_area(ring), len(members))
         for ring, hole, members in zip(oriented, holes, members_of, strict=True)
     ]
     contours.extend(open_contours)
     return Layer(index, height, len(slab), tuple(contours), _layer_error(slab, contours))
+
+
+def _projected_points(
+    slab: NDArray[np.float64], height: float, params: ResolvedParameters
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The slab's projected points, near-coincident ones merged (Step 5).
+
+    Returns
+    -------
+    projected : (k, 2) float64
+    on_edge : (k, 1) bool
+        True where a merged point came from at least one virtual edge.
+    """
+    projected, has_edge = project_points(
+        slab, height, method=params.method, column_radius=params.column_radius
+    )
+    if params.method == "virtual-edge":
+        projected, has_edge = projected[has_edge], has_edge[has_edge]
+    merged, group = merge_groups(projected, MERGE_SPACINGS * params.point_spacing)
+    on_edge = np.zeros(len(merged), dtype=np.bool_)
+    np.logical_or.at(on_edge, group, has_edge)
+    return merged, on_edge
 
 
 def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:

@@ -38,10 +38,12 @@ def project_slab(
     (k, 2) float64
         Unique projected points, lexicographically sorted.
     """
-    projected, kept = project_points(points, height, method=method, column_radius=column_radius)
+    projected, has_edge = project_points(points, height, method=method, column_radius=column_radius)
     if len(points) == 0:
         return np.zeros((0, 2))
-    return np.unique(projected[kept], axis=0)
+    if method == "virtual-edge":
+        projected = projected[has_edge]
+    return np.unique(projected, axis=0)
 
 
 def project_points(
@@ -53,13 +55,14 @@ def project_points(
     -------
     projected : (m, 2) float64
         Row i is the projection of ``points[i]``.
-    kept : (m,) bool
-        False for the points ``virtual-edge`` drops (empty column neighbourhood).
+    has_edge : (m,) bool
+        True where the projection lies on a virtual edge (or the point on the plane);
+        ``virtual-edge`` keeps only these, ``vertical`` has none but on-plane points.
     """
     if method not in ("compound", "vertical", "virtual-edge"):
         raise ParameterError(f"unknown projection method {method!r}")
     if len(points) == 0 or method == "vertical":
-        return np.ascontiguousarray(points[:, :2]), np.ones(len(points), dtype=np.bool_)
+        return np.ascontiguousarray(points[:, :2]), points[:, 2] == height
     dz = points[:, 2] - height
     upper = np.flatnonzero(dz > 0)
     lower = np.flatnonzero(dz < 0)
@@ -73,9 +76,7 @@ def project_points(
         t = (height - p[:, 2]) / (q[:, 2] - p[:, 2])
         projected[side[found]] = p[:, :2] + t[:, None] * (q[:, :2] - p[:, :2])
         has_edge[side[found]] = True
-    if method == "virtual-edge":
-        return projected, has_edge
-    return projected, np.ones(len(points), dtype=np.bool_)
+    return projected, has_edge
 
 
 def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
