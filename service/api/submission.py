@@ -16,7 +16,7 @@ from pydantic import ValidationError
 from service.api.problems import ProblemError, field_error
 from service.api.schemas import JobCreate
 from service.settings import Settings
-from service.workers.inspect import inspect_cloud
+from service.workers.entry import inspect_cloud
 from service.workers.supervisor import describe_exit
 from slicer_core.errors import PointCloudError
 from slicer_core.parameters import SliceParameters

@@ -7,14 +7,13 @@ import os
 import shutil
 import time
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from service.files import Layout
 from service.results import write_result_files
 from service.store import JobStore
 from service.workers.hooks import FaultHooks
+from service.workers.spec import JobSpec
 from slicer_core.errors import SlicerError
 from slicer_core.export import source_of
 from slicer_core.io import load_point_cloud
@@ -30,23 +29,6 @@ class _Stop(Exception):
     def __init__(self, cancelled: bool) -> None:
         super().__init__("cancelled" if cancelled else "attempt superseded")
         self.cancelled = cancelled
-
-
-@dataclass(frozen=True)
-class JobSpec:
-    """What a job process needs (picklable: it crosses the process boundary)."""
-
-    job_id: str
-    attempt: int
-    database_url: str
-    data_dir: str
-    input_path: str
-    input_format: str
-    parameters: dict[str, Any]
-    max_layers: int
-    input_name: str = "input"
-    nice: int = 0
-    hooks: str | None = None
 
 
 def run_job(spec: JobSpec) -> None:

@@ -18,7 +18,8 @@ from multiprocessing.process import BaseProcess
 from service.files import Layout
 from service.settings import Settings
 from service.store import JobRecord, JobStatus, JobStore
-from service.workers.runner import JobSpec, run_job
+from service.workers.entry import run_job
+from service.workers.spec import JobSpec
 
 log = logging.getLogger("slicer.supervisor")
 

@@ -1,0 +1,23 @@
+"""JobSpec: what a job process is told (picklable; crosses the process boundary)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """One attempt of one job, as handed to its process."""
+
+    job_id: str
+    attempt: int
+    database_url: str
+    data_dir: str
+    input_path: str
+    input_format: str
+    parameters: dict[str, Any]
+    max_layers: int
+    input_name: str = "input"
+    nice: int = 0
+    hooks: str | None = None
