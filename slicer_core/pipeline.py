@@ -131,16 +131,14 @@ def _slice_layer(
                     Contour(_frozen(traced.points), False, False, 0.0, len(members), traced.reason)
                 )
     oriented, holes = nest_rings(rings)
-    # A filled patch is a surface lying in the slab, not a wall crossing the plane: it
-    # bounds no hole, and with (almost) no virtual edge in it no section either.
+    # A class with (almost) no virtual edge is a surface lying in the slab that does
+    # not cross the plane: no section. A filled patch nested in a ring bounds no hole.
     # Such rings are reported open, and the rest nested again.
     drop = set()
     for i, (ring, hole) in enumerate(zip(oriented, holes, strict=True)):
         members = members_of[i]
-        if not _is_patch(projected[members], ring, params.point_spacing):
-            continue
-        edge_share = float(on_edge[members].mean())
-        if hole or (params.method != "vertical" and edge_share < PATCH_EDGE_SHARE):
+        crossing = params.method == "vertical" or on_edge[members].mean() >= PATCH_EDGE_SHARE
+        if not crossing or (hole and _is_patch(projected[members], ring, params.point_spacing)):
             drop.add(i)
             open_contours.append(Contour(_frozen(ring), False, False, 0.0, len(members), _PATCH))
     if drop:
