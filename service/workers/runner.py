@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import signal
 import time
 import traceback
 from pathlib import Path
@@ -33,6 +34,7 @@ class _Stop(Exception):
 
 def run_job(spec: JobSpec) -> None:
     """Entry point of a job process; every outcome is committed conditionally on the attempt."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the server, which requeues
     if spec.nice:
         os.nice(spec.nice)  # slicing yields the CPU to the API process
     store = JobStore(spec.database_url)

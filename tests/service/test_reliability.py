@@ -99,6 +99,16 @@ def test_concurrent_duplicate_posts_return_one_job(live: Live, cloud: Path) -> N
     assert live.wait(ids[0])["status"] == "succeeded"
 
 
+def test_a_graceful_stop_requeues_running_jobs(tmp_path: Path, cloud: Path) -> None:
+    settings = server_settings(tmp_path / "data", lease_s=60.0)  # no waiting for a lease
+    with live_server(settings) as live:
+        job = live.submit(cloud, '{"layers": 12}', hook="slow:0.2").json()
+        live.wait(job["id"], lambda j: j["progress"]["layers_done"] >= 1)
+    with live_server(settings) as live:
+        done = live.wait(job["id"], timeout=30)
+        assert done["status"] == "succeeded" and done["attempts"] == 2
+
+
 # ---- the whole server, as a process tree -------------------------------------------
 
 
