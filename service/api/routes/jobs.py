@@ -128,7 +128,8 @@ async def create_job(
         if earlier is not None:
             if earlier.request_fingerprint != digest:
                 raise _conflicting_key()
-            return _accepted(earlier, response, replayed=True)
+            current = await run(store.get, earlier.id)  # the job as it is now
+            return _accepted(current or earlier, response, replayed=True)
         facts = await inspect_upload(
             context,
             upload.path,
