@@ -160,3 +160,16 @@ def test_a_lost_attempt_of_a_cancelled_job_is_not_retried(store: JobStore) -> No
     store.request_cancel(job_id)
     status = store.retry_or_fail(job_id, 1, max_attempts=3, error_type="X", detail="died")
     assert status == JobStatus.CANCELLED
+
+
+def test_the_schema_compiles_for_postgresql() -> None:
+    from sqlalchemy.dialects import postgresql
+    from sqlalchemy.schema import CreateIndex, CreateTable
+
+    from service.store.tables import jobs
+
+    ddl = str(CreateTable(jobs).compile(dialect=postgresql.dialect()))
+    assert "CONSTRAINT uq_jobs_idempotency UNIQUE (owner_key, idempotency_key)" in ddl
+    assert "lease_expires_at FLOAT" in ddl
+    for index in jobs.indexes:
+        assert "CREATE INDEX" in str(CreateIndex(index).compile(dialect=postgresql.dialect()))
