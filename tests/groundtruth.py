@@ -316,7 +316,7 @@ class LayerScore:
     truth_rings : int
         Rings (exteriors + interiors) of the exact section.
     boundary_distance : float
-        Mean distance from the produced boundary (every contour, densified to
+        Mean distance from the produced boundary (every closed ring, densified to
         spacing / 4) to the true boundary, in point spacings; NaN if either is empty.
     boundary_samples : int
         Number of densified boundary points behind ``boundary_distance``.
@@ -389,12 +389,18 @@ def compare_layer(layer: Layer, truth: BaseGeometry, spacing: float) -> LayerSco
 
 
 def _polylines(layer: Layer) -> list[NDArray[np.float64]]:
-    """Every contour of a layer as a polyline (closed rings repeat their first point)."""
+    """The closed rings of a layer as polylines (repeating their first point).
+
+    Open contours are the pipeline's own "this is not a section" reports (a class
+    that would not close, a patch lying in the slab); they bound nothing that is
+    printed, and IoU and the contour count already charge for a missing ring, so
+    the boundary distance is measured on the printable boundary only.
+    """
     lines = []
     for contour in layer.contours:
         points = np.asarray(contour.points, dtype=np.float64)
-        if len(points) >= 2:
-            lines.append(np.vstack([points, points[:1]]) if contour.closed else points)
+        if contour.closed and len(points) >= 3:
+            lines.append(np.vstack([points, points[:1]]))
     return lines
 
 
