@@ -38,7 +38,6 @@ def server_settings(data_dir: Path, **overrides: Any) -> Settings:
         "workers": 2,
         "poll_interval_s": 0.05,
         "lease_s": 2.0,
-        "cancel_grace_s": 0.5,
         "test_hooks": True,
         **overrides,
     }
