@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
@@ -9,7 +11,12 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 
-def classify_points(points: NDArray[np.float64], *, cluster_distance: float) -> NDArray[np.intp]:
+def classify_points(
+    points: NDArray[np.float64],
+    *,
+    cluster_distance: float,
+    radii: NDArray[np.float64] | None = None,
+) -> NDArray[np.intp]:
     """Label the connected components of the graph joining points closer than r.
 
     These are exactly the classes of conditions (1) and (2) of the paper: any two
@@ -21,6 +28,11 @@ def classify_points(points: NDArray[np.float64], *, cluster_distance: float) -> 
     points : (n, 2) float64
     cluster_distance : float
         The threshold r.
+    radii : (n,) float64, optional
+        A threshold per point instead of r: points i and j are joined when closer
+        than the smaller of theirs (automatic parameters scale r with the local
+        spacing, so that a sparse region holds together and a dense one keeps close
+        walls apart).
 
     Returns
     -------
@@ -30,7 +42,20 @@ def classify_points(points: NDArray[np.float64], *, cluster_distance: float) -> 
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.intp)
-    pairs = cKDTree(points).query_pairs(cluster_distance, output_type="ndarray")
+    tree = cKDTree(points)
+    if radii is None:
+        pairs = tree.query_pairs(cluster_distance, output_type="ndarray")
+    else:
+        found = tree.query_ball_point(points, r=radii, return_sorted=False)
+        lengths = np.fromiter((len(f) for f in found), dtype=np.intp, count=n)
+        pairs = np.column_stack(
+            [np.repeat(np.arange(n), lengths), np.fromiter(chain.from_iterable(found), np.intp)]
+        )
+        # Joined only when each is within the other's radius: closer than the smaller.
+        key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
+        unique, counts = np.unique(key, return_counts=True)
+        mutual = unique[counts == 2]
+        pairs = np.column_stack([mutual // n, mutual % n])
     graph = coo_matrix(
         (np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
     )

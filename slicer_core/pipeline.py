@@ -8,15 +8,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core.accuracy import contour_segments, distances_to_segments
-from slicer_core.auto import resolve_parameters
+from slicer_core.auto import CLUSTER_DISTANCE_SPACINGS, resolve_parameters
 from slicer_core.classify import classify_points
-from slicer_core.contour import trace_contour
+from slicer_core.contour import TracedRing, trace_contour
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
-from slicer_core.spacing import point_spacing
+from slicer_core.spacing import local_spacing, point_spacing
 from slicer_core.topology import nest_rings, signed_area
 
 Progress = Callable[[int, int], None]
@@ -26,6 +26,10 @@ MERGE_SPACINGS = 0.25
 # A hole whose class points lie deeper than this (median, in spacings) inside its ring
 # is a filled patch, not a wall.
 PATCH_DEPTH_SPACINGS = 2.0
+# A class of local radii that makes no ring is split with radii this much smaller,
+# at most this many times.
+SPLIT_FACTOR = 0.6
+SPLIT_DEPTH = 2
 # A closed ring thinner on average than this (in spacings) is a sliver, not a section.
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
@@ -81,6 +85,8 @@ def slice_point_cloud(
     resolved = resolve_parameters(
         parameters, point_spacing=point_spacing(cloud), layer_thickness=thickness
     )
+    # Automatic r follows the local density (see classify_points).
+    local = local_spacing(cloud) if parameters.cluster_distance is None else None
     starts, stops = slab_bounds(z, heights, thickness / 2)
     total = len(heights)
     if progress is not None:
@@ -88,7 +94,8 @@ def slice_point_cloud(
     layers = []
     for index, height in enumerate(heights):
         slab = cloud[starts[index] : stops[index]]
-        layers.append(_slice_layer(index, float(height), slab, resolved))
+        slab_local = None if local is None else local[starts[index] : stops[index]]
+        layers.append(_slice_layer(index, float(height), slab, slab_local, resolved))
         if progress is not None:
             progress(index + 1, total)
     return SliceResult(parameters=resolved, layers=tuple(layers), metrics=_metrics(layers))
@@ -106,30 +113,31 @@ def _validated(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _slice_layer(
-    index: int, height: float, slab: NDArray[np.float64], params: ResolvedParameters
+    index: int,
+    height: float,
+    slab: NDArray[np.float64],
+    local: NDArray[np.float64] | None,
+    params: ResolvedParameters,
 ) -> Layer:
-    projected, on_edge = _projected_points(slab, height, params)
+    projected, on_edge, spacing = _projected_points(slab, height, local, params)
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
     if len(projected):
-        labels = classify_points(projected, cluster_distance=params.cluster_distance)
+        radii = None if spacing is None else CLUSTER_DISTANCE_SPACINGS * spacing
+        labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
         order = np.argsort(labels, kind="stable")
-        for members in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-            traced = trace_contour(
-                projected[members],
-                neighbors=params.neighbors,
-                max_step=params.cluster_distance,
-                stop_distance=params.stop_distance,
-                min_width=SLIVER_SPACINGS * params.point_spacing,
-            )
-            if traced.closed:
-                rings.append(traced.points)
-                members_of.append(members)
-            else:
-                open_contours.append(
-                    Contour(_frozen(traced.points), False, False, 0.0, len(members), traced.reason)
-                )
+        for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+            for members, traced in _trace_class(projected, group, radii, params, SPLIT_DEPTH):
+                if traced.closed:
+                    rings.append(traced.points)
+                    members_of.append(members)
+                else:
+                    open_contours.append(
+                        Contour(
+                            _frozen(traced.points), False, False, 0.0, len(members), traced.reason
+                        )
+                    )
     oriented, holes = nest_rings(rings)
     # A class with (almost) no virtual edge is a surface lying in the slab that does
     # not cross the plane: no section. A filled patch nested in a ring bounds no hole.
@@ -154,26 +162,75 @@ def _slice_layer(
     return Layer(index, height, len(slab), tuple(contours), _layer_error(slab, contours))
 
 
+def _trace_class(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+    depth: int,
+) -> list[tuple[NDArray[np.intp], TracedRing]]:
+    """Trace one class; with local radii, split a class that makes no ring and retry.
+
+    Local radii hold a sparse curve together, but where two sections pass close by
+    they can join them into one class that no single ring bounds. Such a class is
+    classified again with radii ``SPLIT_FACTOR`` times smaller, and each part traced,
+    down to ``depth`` times; a class that will not split is returned as it failed.
+    """
+    traced = trace_contour(
+        projected[members],
+        neighbors=params.neighbors,
+        max_step=params.cluster_distance,
+        stop_distance=params.stop_distance,
+        min_width=SLIVER_SPACINGS * params.point_spacing,
+    )
+    if traced.closed or radii is None or depth == 0 or len(members) < 6:
+        return [(members, traced)]
+    smaller = radii[members] * SPLIT_FACTOR
+    labels = classify_points(
+        projected[members], cluster_distance=params.cluster_distance, radii=smaller
+    )
+    if labels.max() == 0:
+        return [(members, traced)]
+    radii = radii.copy()
+    radii[members] = smaller
+    order = np.argsort(labels, kind="stable")
+    parts = []
+    for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+        parts.extend(_trace_class(projected, members[part], radii, params, depth - 1))
+    return parts
+
+
 def _projected_points(
-    slab: NDArray[np.float64], height: float, params: ResolvedParameters
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    slab: NDArray[np.float64],
+    height: float,
+    local: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64] | None]:
     """The slab's projected points, near-coincident ones merged (Step 5).
 
     Returns
     -------
     projected : (k, 2) float64
-    on_edge : (k, 1) bool
+    on_edge : (k,) bool
         True where a merged point came from at least one virtual edge.
+    spacing : (k,) float64 or None
+        The largest local spacing of each merged point's sources (None without
+        ``local``).
     """
     projected, has_edge = project_points(
         slab, height, method=params.method, column_radius=params.column_radius
     )
     if params.method == "virtual-edge":
         projected, has_edge = projected[has_edge], has_edge[has_edge]
+        local = None if local is None else local[has_edge]
     merged, group = merge_groups(projected, MERGE_SPACINGS * params.point_spacing)
     on_edge = np.zeros(len(merged), dtype=np.bool_)
     np.logical_or.at(on_edge, group, has_edge)
-    return merged, on_edge
+    if local is None:
+        return merged, on_edge, None
+    spacing = np.zeros(len(merged))
+    np.maximum.at(spacing, group, local)
+    return merged, on_edge, spacing
 
 
 def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:

@@ -54,3 +54,35 @@ def point_spacing(
     if len(positive) == 0:
         raise PointCloudError("the point spacing needs at least two distinct points")
     return float(np.median(positive))
+
+
+def local_spacing(points: NDArray[np.float64], *, neighbors: int = 6) -> NDArray[np.float64]:
+    """Each point's own spacing, on the scale of :func:`point_spacing`.
+
+    The distance to the ``neighbors``-th nearest point (steadier than the nearest
+    alone), rescaled so that its median over the cloud equals the median
+    nearest-neighbour distance: in a uniform cloud every value is about the spacing,
+    where the cloud is 10 times sparser about 3 times that.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    neighbors : int
+
+    Returns
+    -------
+    (n,) float64, > 0
+    """
+    points = np.asarray(points, dtype=np.float64)
+    k = min(neighbors, len(points) - 1)
+    if k < 1:
+        return np.ones(len(points))
+    distances, _ = cKDTree(points).query(points, k=k + 1, workers=-1)
+    nearest = distances[:, 1]
+    kth = distances[:, k]
+    positive = nearest[nearest > 0]
+    scale = float(np.median(positive)) / float(np.median(kth)) if len(positive) else 1.0
+    local = kth * scale
+    floor = float(np.median(positive)) * 1e-3 if len(positive) else 1.0
+    result: NDArray[np.float64] = np.maximum(local, floor)
+    return result
