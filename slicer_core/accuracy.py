@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,12 +42,13 @@ def distances_to_segments(
     starts: NDArray[np.float64],
     ends: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """Distance from each point to the nearest of the segments (formula 10).
+    """Distance from each point to the nearest of the segments (formula 10), exactly.
 
-    Segments are densified into samples no farther apart than the shortest distance
-    that matters; a KD-tree over the samples names a few candidate segments per point,
-    and the exact point-to-segment distance is taken over those. The result is exact
-    whenever the nearest segment is among the candidates and never under-estimates.
+    Segments are densified into samples at most ``step`` apart; a KD-tree over the
+    samples names a few candidate segments per point, and the exact point-to-segment
+    distance is taken over those. The nearest segment has a sample within
+    ``best + step / 2`` of the point, so where the candidates do not cover that
+    ball, every sample inside it is checked too: the result is exact.
 
     Parameters
     ----------
@@ -67,12 +69,25 @@ def distances_to_segments(
     t = offsets / np.repeat(pieces, pieces + 1)
     samples = starts[owner] + t[:, None] * (ends[owner] - starts[owner])
     k = min(_CANDIDATES, len(samples))
-    _, nearest = cKDTree(samples).query(points, k=k)
+    tree = cKDTree(samples)
+    sample_distance, nearest = tree.query(points, k=k)
+    sample_distance = sample_distance.reshape(len(points), k)
     nearest = nearest.reshape(len(points), k)
     best = np.full(len(points), np.inf)
     for column in range(k):
         segment = owner[nearest[:, column]]
         best = np.minimum(best, _point_segment(points, starts[segment], ends[segment]))
+    # Samples longer than step / 2 apart along a segment: the exact nearest segment
+    # has a sample within best + step / 2 (half the longest piece, to be safe).
+    reach = best + float((lengths / pieces).max()) / 2
+    uncovered = np.flatnonzero((sample_distance[:, -1] < reach) & (len(samples) > k))
+    if len(uncovered):
+        balls = tree.query_ball_point(points[uncovered], r=reach[uncovered])
+        sizes = np.fromiter((len(b) for b in balls), dtype=np.intp, count=len(balls))
+        rows = np.repeat(uncovered, sizes)
+        segment = owner[np.fromiter(chain.from_iterable(balls), dtype=np.intp)]
+        exact = _point_segment(points[rows], starts[segment], ends[segment])
+        np.minimum.at(best, rows, exact)
     return best
 
 

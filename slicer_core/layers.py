@@ -98,6 +98,10 @@ def slab_bounds(
     starts, stops : (L,) intp
         Slab ``i`` is ``sorted_z[starts[i]:stops[i]]``.
     """
-    starts = np.searchsorted(sorted_z, heights - half_thickness, side="left")
-    stops = np.searchsorted(sorted_z, heights + half_thickness, side="right")
+    # A face computed as h -/+ t/2 can round just inside the lowest or highest point
+    # (z_min + 0.5 t - 0.5 t != z_min in floating point): widen by a few ulps.
+    scale = float(np.abs(sorted_z[[0, -1]]).max()) if len(sorted_z) else 0.0
+    slack = 8 * np.finfo(np.float64).eps * max(scale, half_thickness)
+    starts = np.searchsorted(sorted_z, heights - half_thickness - slack, side="left")
+    stops = np.searchsorted(sorted_z, heights + half_thickness + slack, side="right")
     return starts, stops

@@ -150,11 +150,6 @@ def test_never_under_estimates_on_any_segments(seed: int) -> None:
     assert np.all(got >= _brute(points, starts, ends) - 1e-12)
 
 
-@pytest.mark.xfail(
-    reason="the nearest samples of the densified segments all belong to a small hole's "
-    "ring, so the nearer long wall is never measured (0.3 reported, 0.1 true)",
-    strict=True,
-)
 def test_point_between_a_long_wall_and_a_small_hole() -> None:
     outer = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
     hole = np.array([[1.15, 0.4], [1.15, 0.6], [1.35, 0.6], [1.35, 0.4]])

@@ -182,10 +182,6 @@ EXTREME_CASES = {
 }
 
 
-@pytest.mark.xfail(
-    reason="slab faces round inside [z_min, z_max]: an extreme point falls in no slab",
-    strict=True,
-)
 @pytest.mark.parametrize(
     ("z_min", "z_max", "layers", "layer_thickness"),
     EXTREME_CASES.values(),

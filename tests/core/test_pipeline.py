@@ -297,11 +297,6 @@ def test_build_direction_need_not_be_unit(cylinder: np.ndarray, sliced: SliceRes
 # -- regression: extreme points -------------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    reason="the last slab's top face rounds to 1 - 1.1e-16, so the point at z = 1 is in "
-    "no layer (see test_layers.py::test_slabs_of_a_plan_contain_the_lowest_and_highest_point)",
-    strict=True,
-)
 def test_every_point_is_a_correlated_point_of_some_layer() -> None:
     rng = np.random.default_rng(4)
     points = rng.uniform(0.0, 1.0, (300, 3))
