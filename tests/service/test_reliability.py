@@ -199,3 +199,43 @@ def test_kill_9_of_the_whole_server_then_restart_completes_the_job(
         assert done["attempts"] == 2
         result = client.get(f"/v1/jobs/{job['id']}/result")
         assert result.status_code == 200 and len(result.json()["layers"]) == 12
+
+
+def test_an_orphaned_attempt_never_overwrites_a_later_one(tmp_path: Path, cloud: Path) -> None:
+    data_dir, port = tmp_path / "data", free_port()
+    url = f"http://127.0.0.1:{port}"
+    with server_process(data_dir, port) as first, httpx.Client(base_url=url, timeout=30) as client:
+        with open(cloud, "rb") as handle:
+            job = client.post(
+                "/v1/jobs",
+                files={"file": ("cylinder.xyz", handle)},
+                data={"parameters": '{"layers": 40}', "test_hook": "slow:0.15"},
+            ).json()
+        live = Live(url, server_settings(data_dir), client)
+        live.wait(job["id"], lambda j: j["progress"]["layers_done"] >= 2)
+        orphan = worker_pid(live, job["id"])
+        os.kill(first.pid, signal.SIGKILL)  # only the server: its job process lives on
+        first.wait(10)
+        os.kill(orphan, 0)  # still slicing, as attempt 1
+        try:
+            with server_process(data_dir, port):
+                done = live.wait(job["id"], timeout=60)
+                assert done["status"] == "succeeded" and done["attempts"] == 2
+                store = JobStore(live.settings.resolved_database_url)
+                record = store.get(job["id"])
+                store.close()
+                assert record is not None and record.result_path == f"results/{job['id']}/attempt-2"
+                # the orphan saw that attempt 2 owns the job, stopped, and removed its files
+                assert not (data_dir / "results" / job["id"] / "attempt-1").exists()
+                assert not pid_alive(orphan)
+        finally:
+            if process_group_alive(first.pid):
+                os.killpg(first.pid, signal.SIGKILL)
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
