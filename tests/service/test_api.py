@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import socket
 from pathlib import Path
 
 import httpx
@@ -225,7 +226,6 @@ def test_upload_limit_is_413(tmp_path: Path) -> None:
     limit = small.stat().st_size + 1000
     with live_server(server_settings(tmp_path / "data", max_upload_bytes=limit)) as live:
         assert live.submit(small).status_code == 202
-        # declared too big: refused from the Content-Length, before the body is read
         assert_problem(live.submit(big), 413)
 
         # streamed without a Content-Length: refused once the limit is passed
@@ -246,6 +246,19 @@ def test_upload_limit_is_413(tmp_path: Path) -> None:
         body = assert_problem(response, 413)
         assert str(limit) in str(body["detail"])
         assert list((tmp_path / "data" / "tmp").iterdir()) == []
+
+
+def test_a_declared_oversized_body_is_refused_before_it_is_sent(live: Live) -> None:
+    port = int(live.url.rsplit(":", 1)[1])
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(
+            b"POST /v1/jobs HTTP/1.1\r\nHost: test\r\n"
+            b"Content-Type: multipart/form-data; boundary=x\r\n"
+            b"Content-Length: 1000000000000\r\n\r\n"
+        )
+        reply = sock.recv(65536)  # answered at once, with no byte of the body sent
+    assert reply.startswith(b"HTTP/1.1 413 ")
+    assert b"application/problem+json" in reply
 
 
 def test_point_limit_is_422(tmp_path: Path) -> None:
