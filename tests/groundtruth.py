@@ -324,6 +324,9 @@ class LayerScore:
         The other way round: from the true boundary (densified) to the produced one.
         Large when a part of the section has no contour near it; a ring that retraces
         the boundary back and forth scores well on ``boundary_distance`` but not on IoU.
+    open_distance, open_samples : float, int
+        Like ``boundary_distance`` but over every contour, open ones included (they
+        are still in the result and in its CLI export, as open polylines).
     simple_rings : int
         Closed contours whose ring is simple (``LinearRing.is_simple``).
     area, truth_area : float
@@ -340,6 +343,8 @@ class LayerScore:
     boundary_samples: int
     truth_distance: float
     truth_samples: int
+    open_distance: float
+    open_samples: int
     simple_rings: int
     area: float
     truth_area: float
@@ -355,6 +360,7 @@ class LayerScore:
             f"layer {self.index:3d} z={self.z:+.5g} IoU={self.iou:.4f} "
             f"contours={self.contours} (+{self.open_contours} open) truth={self.truth_rings} "
             f"dist={self.boundary_distance:.3f} sp back={self.truth_distance:.3f} sp "
+            f"with-open={self.open_distance:.3f} sp "
             f"simple={self.simple_rings}/{self.contours} "
             f"area={self.area:.5g} truth={self.truth_area:.5g}"
         )
@@ -371,6 +377,8 @@ def compare_layer(layer: Layer, truth: BaseGeometry, spacing: float) -> LayerSco
     exact = [shapely.get_coordinates(p) for p in shapely.get_parts(truth.boundary)]
     distance, samples = _mean_distance(ours, exact, spacing)
     coverage, truth_samples = _mean_distance(exact, ours, spacing)
+    opened = _open_polylines(layer)
+    with_open, open_samples = _mean_distance(ours + opened, exact, spacing)
     return LayerScore(
         index=layer.index,
         z=layer.z,
@@ -382,6 +390,8 @@ def compare_layer(layer: Layer, truth: BaseGeometry, spacing: float) -> LayerSco
         boundary_samples=samples,
         truth_distance=coverage,
         truth_samples=truth_samples,
+        open_distance=with_open,
+        open_samples=open_samples,
         simple_rings=simple,
         area=float(region.area),
         truth_area=float(truth.area),
@@ -402,6 +412,15 @@ def _polylines(layer: Layer) -> list[NDArray[np.float64]]:
         if contour.closed and len(points) >= 3:
             lines.append(np.vstack([points, points[:1]]))
     return lines
+
+
+def _open_polylines(layer: Layer) -> list[NDArray[np.float64]]:
+    """The open contours of a layer (what a printer would still receive as polylines)."""
+    return [
+        np.asarray(c.points, dtype=np.float64)
+        for c in layer.contours
+        if not c.closed and len(c.points) >= 2
+    ]
 
 
 def _mean_distance(
@@ -439,6 +458,8 @@ class Summary:
         densified boundary point of every layer (each unit of length weighs the same).
     truth_distance : float
         The same from the true boundary to the produced one (diagnostic).
+    open_distance : float
+        ``boundary_distance`` with the open contours counted too.
     open_contours : int
         Contours the tracer could not close, all layers together.
     layers : tuple of LayerScore
@@ -450,6 +471,7 @@ class Summary:
     simple_fraction: float
     boundary_distance: float
     truth_distance: float
+    open_distance: float
     open_contours: int
     layers: tuple[LayerScore, ...]
 
@@ -462,7 +484,8 @@ class Summary:
         return (
             f"mean IoU {self.mean_iou:.4f}  count match {100 * self.count_match:.1f}%  "
             f"simple {100 * self.simple_fraction:.1f}%  "
-            f"boundary {self.boundary_distance:.3f} spacing (back {self.truth_distance:.3f})  "
+            f"boundary {self.boundary_distance:.3f} spacing (back {self.truth_distance:.3f}, "
+            f"with open contours {self.open_distance:.3f})  "
             f"open {self.open_contours}"
         )
 
@@ -514,12 +537,15 @@ def evaluate(
     pooled = sum(s.boundary_distance * s.boundary_samples for s in scores if s.boundary_samples)
     truth_samples = sum(s.truth_samples for s in scores)
     back = sum(s.truth_distance * s.truth_samples for s in scores if s.truth_samples)
+    open_samples = sum(s.open_samples for s in scores)
+    with_open = sum(s.open_distance * s.open_samples for s in scores if s.open_samples)
     return Summary(
         mean_iou=float(np.mean([s.iou for s in scores])) if scores else math.nan,
         count_match=float(np.mean([s.count_match for s in scores])) if scores else math.nan,
         simple_fraction=1.0 if closed == 0 else sum(s.simple_rings for s in scores) / closed,
         boundary_distance=pooled / samples if samples else math.nan,
         truth_distance=back / truth_samples if truth_samples else math.nan,
+        open_distance=with_open / open_samples if open_samples else math.nan,
         open_contours=sum(s.open_contours for s in scores),
         layers=scores,
     )
