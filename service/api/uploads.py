@@ -12,7 +12,7 @@ from typing import IO, Any
 import anyio
 from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
-from starlette.requests import Request
+from starlette.requests import ClientDisconnect, Request
 
 from service.api.problems import ProblemError, field_error
 from service.files import safe_suffix
@@ -170,6 +170,9 @@ async def receive_upload(
     except MultipartParseError as error:
         receiver.abort()
         raise ProblemError(400, f"malformed multipart body: {error}", title="Bad request") from None
+    except ClientDisconnect:
+        receiver.abort()
+        raise ProblemError(400, "the client left during the upload", title="Bad request") from None
     except BaseException:
         receiver.abort()
         raise
