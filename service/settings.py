@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -51,6 +51,19 @@ class Settings(BaseSettings):
         False, description="Honour test-only fault hooks (never in production)."
     )
     log_level: str = Field("INFO", description="Level of the JSON logs.")
+    # ---- scale-out (docker/compose.farm.yaml): Celery workers over a broker ----------
+    queue: Literal["local", "celery"] = Field(
+        "local", description="Who runs jobs: the embedded pool, or Celery workers."
+    )
+    broker_url: str = Field(
+        "redis://127.0.0.1:6379/0", description="Celery broker (queue=celery only)."
+    )
+    split_layers: int = Field(
+        500, ge=1, description="Celery: a job with more layers is split into layer ranges."
+    )
+    reconcile_interval_s: float = Field(
+        5.0, gt=0, description="Celery: period of the reconciler (lost sends, expired leases)."
+    )
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod

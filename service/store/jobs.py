@@ -12,8 +12,9 @@ from sqlalchemy.exc import IntegrityError
 
 from service.store.engine import make_engine
 from service.store.record import FIELDS, JobRecord
+from service.store.schema import create_schema
 from service.store.status import JobStatus, sources_of
-from service.store.tables import jobs, metadata, service_meta
+from service.store.tables import jobs, service_meta
 
 
 class JobStore:
@@ -27,7 +28,7 @@ class JobStore:
     def __init__(self, url: str) -> None:
         self.url = url
         self.engine = make_engine(url)
-        metadata.create_all(self.engine)
+        create_schema(self.engine)
 
     def close(self) -> None:
         """Release the connections."""
