@@ -127,17 +127,13 @@ def postgres_server() -> Iterator[str]:
     run = {"check": True, "stdout": subprocess.DEVNULL, "stderr": subprocess.PIPE, "timeout": 60}
     try:
         try:
-            subprocess.run(
-                [*prefix, str(bindir / "initdb"), "-D", str(data), "-U", "postgres"]
-                + ["--auth=trust", "--no-sync", "-E", "UTF8"],
-                **run,  # type: ignore[call-overload]
-            )
+            initdb = [str(bindir / "initdb"), "-D", str(data), "-U", "postgres"]
+            initdb += ["--auth=trust", "--no-sync", "-E", "UTF8"]
+            subprocess.run([*prefix, *initdb], **run)  # type: ignore[call-overload]
             options = f"-p {port} -k {folder} -c listen_addresses=127.0.0.1 -c fsync=off"
-            subprocess.run(
-                [*prefix, str(bindir / "pg_ctl"), "-D", str(data), "-o", options]
-                + ["-l", str(folder / "log"), "-w", "-t", "30", "start"],
-                **run,  # type: ignore[call-overload]
-            )
+            start = [str(bindir / "pg_ctl"), "-D", str(data), "-o", options]
+            start += ["-l", str(folder / "log"), "-w", "-t", "30", "start"]
+            subprocess.run([*prefix, *start], **run)  # type: ignore[call-overload]
         except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as error:
             stderr = getattr(error, "stderr", b"") or b""
             unavailable(f"PostgreSQL did not start: {stderr.decode(errors='replace')[-300:]}")
