@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+from numpy.typing import NDArray
+
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 
 # The rules, in units of the cloud's point spacing s (median nearest-neighbour distance)
@@ -12,19 +15,50 @@ from slicer_core.parameters import ResolvedParameters, SliceParameters
 #   leaves such points to vertical projection, which smears the section into a band
 #   as wide as the slab (2.7 s boundary error at R = 4 s against 0.25 s at R = 2.5 t);
 #   the nearest-in-3D choice of Step 3 keeps the virtual edge on the same surface.
-# - cluster distance r = 3 s, plus mutual-nearest-neighbour bridges up to 10 s (see
-#   classify_points): virtual-edge points bunch around the points nearest the plane,
-#   leaving gaps of 5 to 8 s along a curve; a plain r that long would merge walls a
-#   few spacings apart, while the bridges only join points that are each other's
-#   nearest, so a parallel wall 4 s away stays a class of its own.
+# - cluster distance r = max(8 s, 10 a), a = 4.5 s^2 / t: virtual-edge points bunch
+#   around the points nearest the plane, leaving gaps of 5 to 8 s along a curve, and a
+#   wall's strip of a thin slab holds one point per a of curve (a random sample of
+#   spacing s has about 0.22 / s^2 points per unit area), with gaps up to ~10 a.
+#   The pipeline applies the same rule per point with the point's local spacing
+#   (see cluster_radius), so a sparse region holds together and a dense one keeps
+#   close walls apart; r reports the rule at the median spacing.
 # - K = 12 neighbours: enough to step over gaps at the first try; fewer than the
 #   paper's 40 so that steps stay short and concave parts are not cut across.
 # - epsilon = s / 2: closer than any two distinct points along a well sampled curve.
 COLUMN_RADIUS_SPACINGS = 2.0
 COLUMN_RADIUS_THICKNESSES = 2.5
 CLUSTER_DISTANCE_SPACINGS = 8.0
+CLUSTER_DISTANCE_GAPS = 10.0
+STRIP_DENSITY = 0.22  # points per s^2 of a random sample whose median spacing is s
 DEFAULT_NEIGHBORS = 12
 STOP_DISTANCE_SPACINGS = 0.5
+
+
+def cluster_radius(
+    spacing: NDArray[np.float64] | float, layer_thickness: float
+) -> NDArray[np.float64]:
+    """The automatic class threshold r for a (local) spacing s and slab thickness t.
+
+    ``max(8 s, 10 a)`` with ``a = s^2 / (0.22 t)``, the mean gap between the points
+    of a wall's strip along the curve (see the rules above).
+
+    Parameters
+    ----------
+    spacing : float or (n,) float64
+    layer_thickness : float
+
+    Returns
+    -------
+    float64 array of the shape of ``spacing``
+    """
+    s = np.asarray(spacing, dtype=np.float64)
+    if layer_thickness <= 0:
+        return CLUSTER_DISTANCE_SPACINGS * s
+    gap = s * s / (STRIP_DENSITY * layer_thickness)
+    radius: NDArray[np.float64] = np.maximum(
+        CLUSTER_DISTANCE_SPACINGS * s, CLUSTER_DISTANCE_GAPS * gap
+    )
+    return radius
 
 
 def resolve_parameters(
@@ -53,7 +87,9 @@ def resolve_parameters(
             parameters.column_radius,
             max(COLUMN_RADIUS_SPACINGS * s, COLUMN_RADIUS_THICKNESSES * layer_thickness),
         ),
-        cluster_distance=_or(parameters.cluster_distance, CLUSTER_DISTANCE_SPACINGS * s),
+        cluster_distance=_or(
+            parameters.cluster_distance, float(cluster_radius(s, layer_thickness))
+        ),
         neighbors=parameters.neighbors if parameters.neighbors is not None else DEFAULT_NEIGHBORS,
         stop_distance=_or(parameters.stop_distance, STOP_DISTANCE_SPACINGS * s),
         point_spacing=s,

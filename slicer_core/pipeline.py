@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from slicer_core.accuracy import contour_segments, distances_to_segments
-from slicer_core.auto import CLUSTER_DISTANCE_SPACINGS, resolve_parameters
+from slicer_core.auto import cluster_radius, resolve_parameters
 from slicer_core.classify import classify_points
 from slicer_core.contour import TracedRing, trace_contour
 from slicer_core.errors import ParameterError, PointCloudError
@@ -30,6 +31,15 @@ PATCH_DEPTH_SPACINGS = 2.0
 # at most this many times.
 SPLIT_FACTOR = 0.6
 SPLIT_DEPTH = 2
+# A closed ring that leaves more than this share of its class deeper inside than this
+# many spacings encloses a second, close wall: the inner points are traced apart.
+INNER_WALL_SPACINGS = 2.0
+INNER_WALL_SHARE = 0.1
+# ... and a ring traced from those inner points counts if its class holds this share
+# of them and lines its ring (median depth at most one spacing: a wall, not a patch).
+INNER_WALL_HOLD = 0.5
+INNER_WALL_EDGE_SHARE = 0.5  # ... and crosses the plane (virtual edges), unlike a floor
+INNER_WALL_AREA = 0.05  # ... and encloses this share of the outer ring's area
 # A closed ring thinner on average than this (in spacings) is a sliver, not a section.
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
@@ -124,11 +134,13 @@ def _slice_layer(
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
     if len(projected):
-        radii = None if spacing is None else CLUSTER_DISTANCE_SPACINGS * spacing
+        radii = None if spacing is None else cluster_radius(spacing, params.layer_thickness)
         labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
         order = np.argsort(labels, kind="stable")
         for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-            for members, traced in _trace_class(projected, group, radii, params, SPLIT_DEPTH):
+            for members, traced in _trace_class(
+                projected, group, radii, on_edge, params, SPLIT_DEPTH
+            ):
                 if traced.closed:
                     rings.append(traced.points)
                     members_of.append(members)
@@ -166,15 +178,22 @@ def _trace_class(
     projected: NDArray[np.float64],
     members: NDArray[np.intp],
     radii: NDArray[np.float64] | None,
+    on_edge: NDArray[np.bool_],
     params: ResolvedParameters,
     depth: int,
 ) -> list[tuple[NDArray[np.intp], TracedRing]]:
-    """Trace one class; with local radii, split a class that makes no ring and retry.
+    """Trace one class; with local radii, look again at classes that hide a second curve.
 
     Local radii hold a sparse curve together, but where two sections pass close by
-    they can join them into one class that no single ring bounds. Such a class is
-    classified again with radii ``SPLIT_FACTOR`` times smaller, and each part traced,
-    down to ``depth`` times; a class that will not split is returned as it failed.
+    they can join them into one class. Two cases are looked at again, down to
+    ``depth`` times:
+
+    - the class makes no ring (two curves side by side): it is classified again with
+      radii ``SPLIT_FACTOR`` times smaller and each part traced;
+    - the ring leaves a share of its class deep inside (a second wall close inside,
+      as in a thin-walled tube): those inner points are classified and traced on
+      their own; the ring is kept, and an inner ring that holds most of them is
+      added (nesting makes it a hole).
     """
     traced = trace_contour(
         projected[members],
@@ -183,20 +202,49 @@ def _trace_class(
         stop_distance=params.stop_distance,
         min_width=SLIVER_SPACINGS * params.point_spacing,
     )
-    if traced.closed or radii is None or depth == 0 or len(members) < 6:
+    if radii is None or depth == 0 or len(members) < 6:
         return [(members, traced)]
-    smaller = radii[members] * SPLIT_FACTOR
+    if traced.closed:
+        ring = traced.points
+        d = distances_to_segments(projected[members], ring, np.roll(ring, -1, axis=0))
+        inside = shapely.contains_xy(
+            shapely.Polygon(ring), projected[members, 0], projected[members, 1]
+        )
+        inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
+        if len(inner) <= INNER_WALL_SHARE * len(members):
+            return [(members, traced)]
+        walls = [
+            (part, ring)
+            for part, ring in _trace_subclasses(projected, inner, radii, on_edge, params, depth)
+            if ring.closed
+            and len(part) >= INNER_WALL_HOLD * len(inner)
+            and on_edge[part].mean() >= INNER_WALL_EDGE_SHARE
+            and abs(signed_area(ring.points)) >= INNER_WALL_AREA * abs(signed_area(traced.points))
+            and _median_depth(projected[part], ring.points) <= params.point_spacing
+        ]
+        # Only a coherent inner wall counts: scattered bits inside are left as they were.
+        return [(members, traced), *walls] if walls else [(members, traced)]
+    smaller = radii.copy()
+    smaller[members] *= SPLIT_FACTOR
+    parts = _trace_subclasses(projected, members, smaller, on_edge, params, depth)
+    return parts if len(parts) > 1 else [(members, traced)]
+
+
+def _trace_subclasses(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64],
+    on_edge: NDArray[np.bool_],
+    params: ResolvedParameters,
+    depth: int,
+) -> list[tuple[NDArray[np.intp], TracedRing]]:
     labels = classify_points(
-        projected[members], cluster_distance=params.cluster_distance, radii=smaller
+        projected[members], cluster_distance=params.cluster_distance, radii=radii[members]
     )
-    if labels.max() == 0:
-        return [(members, traced)]
-    radii = radii.copy()
-    radii[members] = smaller
     order = np.argsort(labels, kind="stable")
     parts = []
     for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-        parts.extend(_trace_class(projected, members[part], radii, params, depth - 1))
+        parts.extend(_trace_class(projected, members[part], radii, on_edge, params, depth - 1))
     return parts
 
 
@@ -235,8 +283,12 @@ def _projected_points(
 
 def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:
     """True when a class fills its ring instead of lining it (median depth > a few s)."""
-    d = distances_to_segments(members, ring, np.roll(ring, -1, axis=0))
-    return bool(np.median(d) > PATCH_DEPTH_SPACINGS * spacing)
+    return _median_depth(members, ring) > PATCH_DEPTH_SPACINGS * spacing
+
+
+def _median_depth(members: NDArray[np.float64], ring: NDArray[np.float64]) -> float:
+    """Median distance from a class's points ``(m, 2)`` to its ring ``(L, 2)``."""
+    return float(np.median(distances_to_segments(members, ring, np.roll(ring, -1, axis=0))))
 
 
 def _layer_error(slab: NDArray[np.float64], contours: list[Contour]) -> LayerError:
