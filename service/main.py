@@ -38,10 +38,16 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         metrics = Metrics(store)
         context = process_context()
         await anyio.to_thread.run_sync(multiprocessing.forkserver.ensure_running)
-        supervisor = None
-        if run_workers:
+        supervisor = dispatcher = None
+        if run_workers and settings.queue == "celery":
+            from service.farm.dispatch import Dispatcher  # Celery is imported only here
+
+            supervisor = dispatcher = Dispatcher(settings, store)
+            dispatcher.start()
+        elif run_workers:
             supervisor = Supervisor(settings, store, layout, on_finished=metrics.job_finished)
             supervisor.start()
+        app.state.dispatcher = dispatcher
         app.state.settings = settings
         app.state.layout = layout
         app.state.store = store

@@ -1,4 +1,4 @@
-"""The ``slicer`` command: ``info``, ``slice`` and ``serve`` subcommands."""
+"""The ``slicer`` command: ``info``, ``slice``, ``serve`` and ``worker`` subcommands."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from slicer_core.errors import SlicerError
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand (exit code 2 on bad arguments)."""
-    from service.cli import info, serve, slice_
+    from service.cli import info, serve, slice_, worker
 
     parser = argparse.ArgumentParser(
         prog="slicer", description="Slice 3D point clouds into printing contours."
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_parser(sub)
     slice_.add_parser(sub)
     serve.add_parser(sub)
+    worker.add_parser(sub)
     return parser
 
 

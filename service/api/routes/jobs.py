@@ -172,6 +172,9 @@ async def create_job(
                 raise _conflicting_key()
             return _accepted(record, response, replayed=True)
         metrics.upload_bytes.inc(upload.size)
+        dispatcher = getattr(request.app.state, "dispatcher", None)
+        if dispatcher is not None:  # queue=celery: tell the broker (the reconciler retries)
+            await run(dispatcher.send, record.id)
         return _accepted(record, response, replayed=False)
     finally:
         upload.path.unlink(missing_ok=True)

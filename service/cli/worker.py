@@ -1,0 +1,57 @@
+"""The ``slicer worker`` subcommand: a Celery worker of a farm (settings from SLICER_*)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+from typing import Any
+
+
+def add_parser(sub: Any) -> None:
+    """Register the subcommand on the CLI's subparsers."""
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "worker",
+        help="run a Celery worker that slices jobs of a farm (SLICER_QUEUE=celery)",
+        description="Run a Celery worker: it takes jobs from SLICER_BROKER_URL and runs them "
+        "against the job store at SLICER_DATABASE_URL and the files in SLICER_DATA_DIR "
+        "(shared with the API).",
+    )
+    parser.add_argument(
+        "--concurrency",
+        type=int,
+        default=None,
+        metavar="N",
+        help="jobs (or layer ranges) at a time (default: CPU count)",
+    )
+    parser.add_argument("--hostname", default=None, help="worker name (default: slicer@HOST:PID)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the worker; returns when it stops (SIGTERM: warm shutdown)."""
+    from celery.signals import worker_process_init
+
+    from service.farm.app import JOBS_QUEUE, PARTS_QUEUE, create_celery, prepare_worker_process
+    from service.logs import configure_logging
+    from service.settings import Settings
+
+    if args.concurrency is not None and args.concurrency < 1:
+        raise SystemExit("slicer worker: error: --concurrency must be at least 1")
+    settings = Settings()
+    configure_logging(settings.log_level)
+    app = create_celery(settings)
+    worker_process_init.connect(prepare_worker_process, weak=False)
+    hostname = args.hostname or f"slicer@{socket.gethostname()}:{os.getpid()}"
+    argv = [
+        "worker",
+        f"--concurrency={args.concurrency or os.cpu_count() or 1}",
+        f"--queues={JOBS_QUEUE},{PARTS_QUEUE}",
+        f"--hostname={hostname}",
+        f"--loglevel={settings.log_level}",
+        "--pool=prefork",
+        "--without-gossip",
+        "--without-mingle",
+    ]
+    app.worker_main(argv)
+    return 0

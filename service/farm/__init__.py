@@ -1,0 +1,1 @@
+"""Scale-out: Celery workers over a broker; the job store stays the source of truth."""

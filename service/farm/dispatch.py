@@ -1,0 +1,130 @@
+"""The API's side of a farm: send new jobs to the broker, and reconcile store and broker.
+
+The store is the source of truth; the broker only has to hear of every queued job at
+least once. The reconciler, a thread of the API process, makes sure it does:
+
+- a running job whose lease expired (its worker died) is retried, or failed once its
+  attempts are used up, and the retried job is sent again;
+- when the broker holds fewer job messages than the store has queued jobs (a send
+  that failed, an API that died between commit and send, a broker restarted without
+  its data), the queued jobs not sent recently are sent again. A duplicate message is
+  harmless: the claim is conditional, so only one delivery runs the job.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from sqlalchemy import select
+
+from service.farm.app import JOBS_QUEUE, SlicerCelery, create_celery
+from service.farm.tasks import send_job
+from service.settings import Settings
+from service.store import JobStatus, JobStore
+from service.store.tables import jobs
+
+log = logging.getLogger("slicer.farm")
+
+
+class Dispatcher:
+    """Sends job ids to Celery and runs the reconciler loop (``start`` / ``stop``).
+
+    It stands where the embedded pool's supervisor stands: ``alive()`` feeds /readyz.
+    """
+
+    def __init__(self, settings: Settings, store: JobStore) -> None:
+        self.settings = settings
+        self.store = store
+        self.app: SlicerCelery = create_celery(settings, with_tasks=False)
+        self._sent: dict[str, float] = {}  # job id -> when this process last sent it
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.last_tick = 0.0
+
+    # ---- sending -----------------------------------------------------------------
+
+    def send(self, job_id: str) -> bool:
+        """Send the job now; on failure the reconciler sends it later."""
+        sent = send_job(self.app, job_id)
+        if sent:
+            with self._lock:
+                self._sent[job_id] = time.monotonic()
+        return sent
+
+    def broker_backlog(self) -> int:
+        """Job messages waiting in the broker (raises when it cannot be reached)."""
+        with self.app.connection_for_read() as connection:
+            channel = connection.default_channel
+            return int(channel.queue_declare(queue=JOBS_QUEUE, passive=True).message_count)
+
+    # ---- reconciling -------------------------------------------------------------
+
+    def reconcile(self) -> None:
+        """One round: retry expired leases, re-send queued jobs the broker lacks."""
+        settings = self.settings
+        for record in self.store.expired_leases():
+            status = self.store.retry_or_fail(
+                record.id,
+                record.attempt,
+                max_attempts=settings.max_attempts,
+                error_type="LeaseExpired",
+                detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
+            )
+            log.warning("retried a job with an expired lease", extra={"job_id": record.id})
+            if status == JobStatus.QUEUED:
+                self.send(record.id)
+        statement = (
+            select(jobs.c.id, jobs.c.updated_at)
+            .where(jobs.c.status == JobStatus.QUEUED.value)
+            .order_by(jobs.c.created_at, jobs.c.id)
+        )
+        with self.store.engine.connect() as conn:
+            queued = conn.execute(statement).all()
+        if not queued:
+            with self._lock:
+                self._sent.clear()
+            return
+        try:
+            backlog = self.broker_backlog()
+        except Exception:
+            log.warning("the broker cannot be reached; jobs wait in the store")
+            return
+        if backlog >= len(queued):
+            return
+        now, wall = time.monotonic(), time.time()
+        quiet = 2 * settings.reconcile_interval_s
+        for row in queued:
+            with self._lock:
+                last = self._sent.get(row.id)
+            recent = last is not None and now - last < quiet
+            if not recent and wall - row.updated_at >= settings.reconcile_interval_s:
+                log.info("re-sending a queued job", extra={"job_id": row.id})
+                self.send(row.id)
+
+    # ---- lifetime ----------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="slicer-reconciler", daemon=True)
+        self._thread.start()
+
+    def stop(self, *, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def alive(self) -> bool:
+        window = max(30.0, 4 * self.settings.reconcile_interval_s)
+        recent = time.monotonic() - self.last_tick < window
+        return self._thread is not None and self._thread.is_alive() and recent
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            self.last_tick = time.monotonic()
+            try:
+                self.reconcile()
+            except Exception:
+                log.exception("reconcile round failed")
+            self._stop.wait(self.settings.reconcile_interval_s)

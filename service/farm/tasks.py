@@ -1,0 +1,314 @@
+"""What a Celery worker does with a message: claim the job in the store, then run it.
+
+``run_job`` runs a whole job exactly as the embedded pool does: the same supervisor code
+starts the same job process (``service.workers.entry.run_job``) and holds its lease,
+enforces cancel and timeout, and retries or fails the job when the process dies. A job
+with more than ``split_layers`` layers is planned once and sent out as layer ranges
+(``slice_part``); the part that finishes the last layer merges them.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import threading
+import time
+import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from service.farm.claims import add_progress, claim_job, renew_lease, set_total
+from service.files import Layout
+from service.settings import Settings
+from service.store import JobRecord, JobStatus, JobStore
+from service.workers.hooks import FaultHooks
+from service.workers.supervisor import Supervisor
+
+if TYPE_CHECKING:
+    from service.farm.app import SlicerCelery
+
+log = logging.getLogger("slicer.farm")
+
+_stores: dict[tuple[int, str], JobStore] = {}
+
+
+def store_for(settings: Settings) -> JobStore:
+    """One store per process (a forked worker process never reuses its parent's)."""
+    key = (os.getpid(), settings.resolved_database_url)
+    if key not in _stores:
+        _stores[key] = JobStore(settings.resolved_database_url)
+    return _stores[key]
+
+
+class AttemptSupervisor(Supervisor):
+    """The embedded pool's supervisor, narrowed to the one attempt a worker claimed.
+
+    It never claims other jobs (Celery hands them out) and leaves expired leases of
+    others to the reconciler.
+    """
+
+    def _fill(self) -> None:
+        return
+
+    def _recover_expired(self) -> None:
+        return
+
+    def run(self, record: JobRecord) -> None:
+        """Start the job process for ``record`` and supervise it until it has ended."""
+        self._launch(record)
+        while self.active:
+            self.tick()
+            time.sleep(self.settings.poll_interval_s)
+
+
+def send_job(app: SlicerCelery, job_id: str) -> bool:
+    """Queue a message for the job; False (logged) when the broker cannot be reached."""
+    from service.farm.app import RUN_JOB
+
+    try:
+        app.send_task(RUN_JOB, args=[job_id], retry=False)
+        return True
+    except Exception:
+        log.warning("could not send a job to the broker", extra={"job_id": job_id})
+        return False
+
+
+# ---- whole jobs ---------------------------------------------------------------------
+
+
+def run_job(app: SlicerCelery, job_id: str) -> str:
+    """Task body of ``slicer.run_job``; returns what happened (for logs and tests)."""
+    settings = app.slicer_settings
+    store = store_for(settings)
+    record = store.get(job_id)
+    if record is None or record.status.finished:
+        return "finished"
+    if record.status == JobStatus.RUNNING:
+        if (record.lease_expires_at or 0.0) > time.time():
+            return "duplicate"  # its attempt is alive somewhere: nothing to do
+        # delivered again after its worker was lost: that attempt counts, and the
+        # attempt counter ends the loop of a job that kills every worker it meets
+        status = store.retry_or_fail(
+            job_id,
+            record.attempt,
+            max_attempts=settings.max_attempts,
+            error_type="WorkerLost",
+            detail=f"the worker of attempt {record.attempt} was lost",
+        )
+        if status != JobStatus.QUEUED:
+            return "gave up"
+    layout = Layout(settings.data_dir)
+    supervisor = AttemptSupervisor(settings, store, layout)
+    claimed = claim_job(store, job_id, supervisor.owner, settings.lease_s)
+    if claimed is None:
+        return "duplicate"
+    if planned_layers(claimed, layout, settings) > settings.split_layers:
+        return start_split(app, store, layout, claimed)
+    supervisor.run(claimed)
+    after = store.get(job_id)
+    if after is not None and after.status == JobStatus.QUEUED:
+        send_job(app, job_id)  # the attempt was lost: the next one may run on any worker
+    return after.status.value if after is not None else "deleted"
+
+
+def planned_layers(record: JobRecord, layout: Layout, settings: Settings) -> int:
+    """The number of layers of the job's plan (reads the cloud only for a thickness)."""
+    from slicer_core.parameters import DEFAULT_LAYERS
+
+    values = record.parameter_values
+    if values.get("layers") is not None:
+        return int(values["layers"])
+    thickness = values.get("layer_thickness")
+    if thickness is None:
+        return DEFAULT_LAYERS
+    import numpy as np
+
+    from slicer_core.errors import SlicerError
+    from slicer_core.io import load_point_cloud
+
+    try:
+        cloud = load_point_cloud(layout.absolute(record.input_path), format=record.input_format)
+    except (SlicerError, OSError):
+        return 1  # the job process reports the error as the embedded pool does
+    direction = np.asarray(values.get("build_direction") or (0.0, 0.0, 1.0), dtype=np.float64)
+    heights = cloud.points @ (direction / np.linalg.norm(direction))
+    return max(1, math.ceil((float(heights.max()) - float(heights.min())) / thickness - 1e-9))
+
+
+# ---- split jobs ---------------------------------------------------------------------
+
+
+def _split_dir(layout: Layout, job_id: str, attempt: int) -> Path:
+    return layout.attempt_dir(job_id, attempt) / "split"
+
+
+@contextmanager
+def keep_lease(store: JobStore, job_id: str, attempt: int, lease_s: float) -> Iterator[None]:
+    """Renew the attempt's lease from a thread while the body runs."""
+    stop = threading.Event()
+
+    def renew() -> None:
+        while not stop.wait(min(lease_s / 3, 1.0)):
+            try:
+                renew_lease(store, job_id, attempt, lease_s)
+            except Exception:
+                log.exception("could not renew a lease")
+
+    thread = threading.Thread(target=renew, name="slicer-lease", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(5)
+
+
+def _fail(store: JobStore, record: JobRecord, attempt: int, error: BaseException) -> None:
+    from slicer_core.errors import SlicerError
+
+    if isinstance(error, SlicerError):
+        kind, title, detail = type(error).__name__, error.title, str(error)
+    else:
+        traceback.print_exc()
+        kind, title, detail = "InternalError", "Slicing failed", f"{type(error).__name__}: {error}"
+    store.fail(record.id, attempt, error_type=kind, title=title, detail=detail)
+
+
+def start_split(app: SlicerCelery, store: JobStore, layout: Layout, record: JobRecord) -> str:
+    """Plan the claimed attempt once, save the plan, and send its layer ranges."""
+    from celery import group
+
+    from service.farm import split
+    from service.farm.app import SLICE_PART
+    from slicer_core.export import source_of
+    from slicer_core.io import load_point_cloud
+    from slicer_core.parameters import SliceParameters
+
+    settings = app.slicer_settings
+    attempt = record.attempt
+    folder = _split_dir(layout, record.id, attempt)
+    with keep_lease(store, record.id, attempt, settings.lease_s):
+        try:
+            started = time.perf_counter()
+            path = layout.absolute(record.input_path)
+            cloud = load_point_cloud(path, format=record.input_format)
+            read_s = time.perf_counter() - started
+            parameters = SliceParameters(**record.parameter_values, max_layers=settings.max_layers)
+            plan = split.make_plan(cloud.points, parameters)
+            split.save_plan(folder, plan, {"source": source_of(cloud), "read_s": read_s})
+        except Exception as error:
+            shutil.rmtree(layout.attempt_dir(record.id, attempt), ignore_errors=True)
+            _fail(store, record, attempt, error)
+            return "failed"
+    if not set_total(store, record.id, attempt, plan.layers):
+        shutil.rmtree(layout.attempt_dir(record.id, attempt), ignore_errors=True)
+        return "superseded"
+    parts = split.ranges(plan.layers, settings.split_layers)
+    signatures = [
+        app.signature(SLICE_PART, args=(record.id, attempt, first, stop)) for first, stop in parts
+    ]
+    group(signatures).apply_async()
+    log.info("job split", extra={"job_id": record.id, "attempt": attempt, "parts": len(parts)})
+    return f"split into {len(parts)}"
+
+
+class _Stop(Exception):
+    """Leave a part between layers: the attempt is stale or cancelled."""
+
+
+def slice_part(app: SlicerCelery, job_id: str, attempt: int, first: int, stop: int) -> str:
+    """Task body of ``slicer.slice_part``: layers ``first .. stop - 1`` of one attempt."""
+    from service.farm import split
+
+    settings = app.slicer_settings
+    store = store_for(settings)
+    layout = Layout(settings.data_dir)
+    record = store.get(job_id)
+    if record is None or record.status != JobStatus.RUNNING or record.attempt != attempt:
+        return "stale"
+    folder = _split_dir(layout, job_id, attempt)
+    try:  # a marker per part: finding it means an earlier delivery lost its worker
+        os.close(os.open(folder / f"part-{first:06d}.started", os.O_CREAT | os.O_EXCL))
+    except FileExistsError:
+        status = store.retry_or_fail(
+            job_id,
+            attempt,
+            max_attempts=settings.max_attempts,
+            error_type="WorkerLost",
+            detail=f"a worker slicing layers {first}..{stop - 1} was lost on attempt {attempt}",
+        )
+        if status == JobStatus.QUEUED:
+            send_job(app, job_id)
+        return f"lost; {status}"
+    except FileNotFoundError:
+        return "stale"  # the attempt's folder is gone: a later attempt owns the job
+    hooks = FaultHooks.parse(record.test_hook if settings.test_hooks else None)
+    plan, meta = split.load_plan(folder)
+
+    def progress(index: int) -> None:
+        if store.cancel_requested(job_id, attempt):
+            store.cancelled(job_id, attempt)
+            raise _Stop
+        if index < stop - 1 and add_progress(store, job_id, attempt) is None:
+            raise _Stop
+        hooks.on_layer(attempt, index - first + 1)
+
+    with keep_lease(store, job_id, attempt, settings.lease_s):
+        try:
+            layers = split.slice_range(plan, first, stop, progress=progress)
+            split.save_part(folder, first, layers)
+        except _Stop:
+            return "stopped"
+        except Exception as error:
+            _fail(store, record, attempt, error)
+            return "failed"
+        done = add_progress(store, job_id, attempt)  # the part's last layer, once saved
+        if done is None:
+            return "stale"
+        if done < plan.layers:
+            return "part done"
+        return _merge(store, layout, record, attempt, plan.resolved, meta)
+
+
+def _merge(
+    store: JobStore,
+    layout: Layout,
+    record: JobRecord,
+    attempt: int,
+    resolved: object,
+    meta: dict[str, object],
+) -> str:
+    """Every part is saved: write the result files and commit the attempt."""
+    from service.farm import split
+    from service.results import write_result_files
+
+    folder = layout.attempt_dir(record.id, attempt)
+    try:
+        layers = split.load_parts(folder / "split")
+        result = split.merge(resolved, layers)  # type: ignore[arg-type]
+        current = store.get(record.id)
+        started = (current.attempt_started_at if current else None) or time.time()
+        read_s = float(meta["read_s"])  # type: ignore[arg-type]
+        elapsed = time.time() - started
+        source = meta["source"]
+        etag = write_result_files(
+            folder,
+            result,
+            source=source,  # type: ignore[arg-type]
+            seconds={"read": read_s, "slice": max(0.0, elapsed - read_s)},
+        )
+    except Exception as error:
+        _fail(store, record, attempt, error)
+        return "failed"
+    shutil.rmtree(folder / "split", ignore_errors=True)
+    committed = store.succeed(
+        record.id, attempt, result_path=layout.relative(folder), etag=etag, seconds=elapsed
+    )
+    if not committed:
+        shutil.rmtree(folder, ignore_errors=True)
+        return "superseded"
+    return "succeeded"
