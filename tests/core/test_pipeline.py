@@ -315,7 +315,11 @@ def test_auto_parameters_follow_the_rules() -> None:
     assert resolved.column_radius == pytest.approx(
         max(auto.COLUMN_RADIUS_SPACINGS * 0.5, auto.COLUMN_RADIUS_THICKNESSES * 0.2)
     )
-    assert resolved.cluster_distance == pytest.approx(auto.CLUSTER_DISTANCE_SPACINGS * 0.5)
+    # t = 0.2 is thin against s = 0.5: the strip-gap term wins over 8 s.
+    gap = 0.5 * 0.5 / (auto.STRIP_DENSITY * 0.2)
+    assert resolved.cluster_distance == pytest.approx(auto.CLUSTER_DISTANCE_GAPS * gap)
+    thick = resolve_parameters(SliceParameters(), point_spacing=0.5, layer_thickness=10.0)
+    assert thick.cluster_distance == pytest.approx(auto.CLUSTER_DISTANCE_SPACINGS * 0.5)
     assert resolved.stop_distance == pytest.approx(auto.STOP_DISTANCE_SPACINGS * 0.5)
     assert resolved.neighbors == auto.DEFAULT_NEIGHBORS
     assert resolved.method == "compound"
