@@ -93,5 +93,7 @@ def prepare_worker_process(**_: Any) -> None:
     config["daemon"] = False
     config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))
     multiprocessing.process._children = set()  # type: ignore[attr-defined]
+    import service.farm.split  # noqa: F401  (parts slice in this process: import once, now)
+
     process_context()
     multiprocessing.forkserver.ensure_running()

@@ -1,0 +1,135 @@
+"""A farm of real processes for tests: ``slicer worker`` and ``slicer serve`` subprocesses.
+
+Each runs in its own session, so that ``killpg`` reaches every process it started (pool
+processes, forkservers, job processes), and is always stopped on exit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from service.settings import Settings
+from service.store import JobStore
+from tests.service.conftest import server_settings
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+@dataclass
+class Farm:
+    """What API and workers of one test share: data directory, database and broker."""
+
+    data_dir: Path
+    database_url: str
+    broker_url: str
+    split_layers: int = 1000
+    lease_s: float = 2.0
+
+    def env(self, **extra: str) -> dict[str, str]:
+        return {
+            **os.environ,
+            "SLICER_QUEUE": "celery",
+            "SLICER_DATA_DIR": str(self.data_dir),
+            "SLICER_DATABASE_URL": self.database_url,
+            "SLICER_BROKER_URL": self.broker_url,
+            "SLICER_SPLIT_LAYERS": str(self.split_layers),
+            "SLICER_LEASE_S": str(self.lease_s),
+            "SLICER_POLL_INTERVAL_S": "0.05",
+            "SLICER_RECONCILE_INTERVAL_S": "0.5",
+            "SLICER_TEST_HOOKS": "true",
+            "SLICER_LOG_LEVEL": "WARNING",
+            **extra,
+        }
+
+    def settings(self, **overrides: Any) -> Settings:
+        """Settings of an API in the test process (queue=celery)."""
+        values: dict[str, Any] = {
+            "queue": "celery",
+            "database_url": self.database_url,
+            "broker_url": self.broker_url,
+            "split_layers": self.split_layers,
+            "lease_s": self.lease_s,
+            "reconcile_interval_s": 0.5,
+            **overrides,
+        }
+        return server_settings(self.data_dir, **values)
+
+    def store(self) -> JobStore:
+        return JobStore(self.database_url)
+
+
+def _stop_group(process: subprocess.Popen[bytes], *, grace: float = 20.0) -> None:
+    if process.poll() is None:
+        try:
+            os.killpg(process.pid, signal.SIGTERM)
+            process.wait(grace)
+        except (subprocess.TimeoutExpired, ProcessLookupError):
+            pass
+    with contextlib.suppress(ProcessLookupError):  # what is left: job processes, forkservers
+        os.killpg(process.pid, signal.SIGKILL)
+    if process.poll() is None:
+        process.wait(10)
+
+
+@contextmanager
+def worker_process(farm: Farm, *, concurrency: int = 1) -> Iterator[subprocess.Popen[bytes]]:
+    """``slicer worker --concurrency N``, ready to take jobs when this yields."""
+    log = farm.data_dir.parent / f"worker-{time.monotonic_ns()}.log"
+    env = farm.env(SLICER_LOG_LEVEL="INFO")
+    with open(log, "wb") as output:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "worker", "--concurrency", str(concurrency)],
+            cwd=REPO,
+            env=env,
+            start_new_session=True,
+            stdout=output,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        deadline = time.monotonic() + 60
+        while b" ready." not in log.read_bytes():
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"slicer worker did not start:\n{log.read_text()[-2000:]}")
+            time.sleep(0.1)
+        yield process
+    finally:
+        _stop_group(process)
+
+
+@contextmanager
+def api_process(farm: Farm, port: int) -> Iterator[subprocess.Popen[bytes]]:
+    """``slicer serve`` with queue=celery, ready when this yields."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+        cwd=REPO,
+        env=farm.env(),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("slicer serve did not become ready")
+            time.sleep(0.1)
+        yield process
+    finally:
+        _stop_group(process)
