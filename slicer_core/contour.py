@@ -12,8 +12,8 @@ from scipy.spatial import cKDTree
 from slicer_core import _trace_kernel
 from slicer_core.accuracy import distances_to_segments
 
-_GROWTH = 8  # the widest try looks at this many times K neighbours
-_ATTEMPTS = 4  # walks per class, K doubling each time
+_GROWTH = 4  # the widest walk looks at this many times K neighbours first
+_ATTEMPTS = 3  # walks per class, K doubling each time
 _MIN_TURN = np.deg2rad(30.0)  # sharper right hairpins are tried last
 _STRAY_FRACTION = 0.01  # a ring may leave at most this share of its class outside
 
