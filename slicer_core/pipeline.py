@@ -269,8 +269,9 @@ def _projected_points(
         slab, height, method=params.method, column_radius=params.column_radius
     )
     if params.method == "virtual-edge":
-        projected, has_edge = projected[has_edge], has_edge[has_edge]
-        local = None if local is None else local[has_edge]
+        keep = has_edge
+        projected, has_edge = projected[keep], has_edge[keep]
+        local = None if local is None else local[keep]
     merged, group = merge_groups(projected, MERGE_SPACINGS * params.point_spacing)
     on_edge = np.zeros(len(merged), dtype=np.bool_)
     np.logical_or.at(on_edge, group, has_edge)

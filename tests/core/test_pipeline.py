@@ -373,3 +373,19 @@ def test_result_reports_the_resolved_parameters(cylinder: np.ndarray, sliced: Sl
     assert sliced.parameters.cluster_distance == pytest.approx(expected.cluster_distance)
     assert sliced.parameters.stop_distance == pytest.approx(expected.stop_distance)
     assert sliced.parameters.neighbors == expected.neighbors
+
+
+def test_regression_virtual_edge_drops_points_with_an_empty_column() -> None:
+    """virtual-edge with automatic r: dropped points must not misalign local spacings."""
+    rng = np.random.default_rng(42)
+    theta = rng.uniform(0.0, 2.0 * np.pi, 6000)
+    wall = np.column_stack([np.cos(theta), np.sin(theta), rng.uniform(0.0, 1.0, 6000)])
+    rho = 0.4 * np.sqrt(rng.uniform(0.0, 1.0, 2000))
+    phi = rng.uniform(0.0, 2.0 * np.pi, 2000)
+    cap = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), np.full(2000, 0.95)])
+    result = slice_point_cloud(
+        np.vstack([wall, cap]), SliceParameters(layers=5, method="virtual-edge")
+    )
+    top = result.layers[-1]
+    assert top.points == int(np.sum(np.vstack([wall, cap])[:, 2] >= 0.8))
+    assert any(c.closed and not c.hole for c in top.contours)
