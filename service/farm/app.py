@@ -81,19 +81,13 @@ def prepare_worker_process(**_: Any) -> None:
     Billiard installs its own process object as the standard library's current process:
     daemonic (multiprocessing refuses it children) and with an authentication key that
     refuses to be pickled (the forkserver needs it). Both are reset: a job process is
-    supervised, and ended, by the task that started it. The forkserver starts now, not
-    at the first job.
+    supervised, and ended, by the task that started it (the forkserver starts with the
+    first one). The split code is imported now: parts slice in this process.
     """
-    import multiprocessing.forkserver
     import multiprocessing.process
-
-    from service.workers.supervisor import process_context
 
     config = multiprocessing.current_process()._config  # type: ignore[attr-defined]
     config["daemon"] = False
     config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))
     multiprocessing.process._children = set()  # type: ignore[attr-defined]
-    import service.farm.split  # noqa: F401  (parts slice in this process: import once, now)
-
-    process_context()
-    multiprocessing.forkserver.ensure_running()
+    import service.farm.split  # noqa: F401

@@ -17,6 +17,7 @@ import logging
 import threading
 import time
 
+from kombu.exceptions import ChannelError
 from sqlalchemy import select
 
 from service.farm.app import JOBS_QUEUE, SlicerCelery, create_celery
@@ -55,10 +56,17 @@ class Dispatcher:
         return sent
 
     def broker_backlog(self) -> int:
-        """Job messages waiting in the broker (raises when it cannot be reached)."""
+        """Job messages waiting in the broker (raises when it cannot be reached).
+
+        A queue the broker does not know (a restarted Redis forgets it) holds nothing.
+        """
         with self.app.connection_for_read() as connection:
             channel = connection.default_channel
-            return int(channel.queue_declare(queue=JOBS_QUEUE, passive=True).message_count)
+            try:
+                declared = channel.queue_declare(queue=JOBS_QUEUE, passive=True)
+            except ChannelError:
+                return 0
+            return int(declared.message_count)
 
     # ---- reconciling -------------------------------------------------------------
 

@@ -36,6 +36,7 @@ class Farm:
     broker_url: str
     split_layers: int = 1000
     lease_s: float = 2.0
+    max_attempts: int = 3
 
     def env(self, **extra: str) -> dict[str, str]:
         return {
@@ -46,6 +47,7 @@ class Farm:
             "SLICER_BROKER_URL": self.broker_url,
             "SLICER_SPLIT_LAYERS": str(self.split_layers),
             "SLICER_LEASE_S": str(self.lease_s),
+            "SLICER_MAX_ATTEMPTS": str(self.max_attempts),
             "SLICER_POLL_INTERVAL_S": "0.05",
             "SLICER_RECONCILE_INTERVAL_S": "0.5",
             "SLICER_TEST_HOOKS": "true",
@@ -61,6 +63,7 @@ class Farm:
             "broker_url": self.broker_url,
             "split_layers": self.split_layers,
             "lease_s": self.lease_s,
+            "max_attempts": self.max_attempts,
             "reconcile_interval_s": 0.5,
             **overrides,
         }

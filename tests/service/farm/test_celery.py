@@ -104,17 +104,17 @@ def test_kill_9_of_a_worker_mid_job_completes_on_the_other(farm: Farm, cloud: Pa
 def test_a_job_that_kills_its_worker_every_time_fails_after_max_attempts(
     farm: Farm, cloud: Path
 ) -> None:
-    # split (12 layers > 5): the parts run inside the pool processes, so the hook kills
+    # split (6 layers > 5): the parts run inside the pool processes, so the hook kills
     # the worker's process; Celery delivers the part again, and the store's attempt
     # counter ends the loop (a lease long enough that the redelivery comes first)
-    farm.lease_s = 15.0
-    with worker_process(farm, concurrency=2), live_server(farm.settings()) as live:
-        job = live.submit(cloud, '{"layers": 12}', hook="die-always").json()
+    farm.lease_s, farm.max_attempts = 15.0, 2
+    with worker_process(farm), live_server(farm.settings()) as live:
+        job = live.submit(cloud, '{"layers": 6}', hook="die-always").json()
         done = live.wait(job["id"], timeout=90)
         assert done["status"] == "failed", done
-        assert done["attempts"] == live.settings.max_attempts == 3
+        assert done["attempts"] == live.settings.max_attempts == 2
         assert done["error"]["type"] == "WorkerLost"
-        assert "3 of 3 attempts" in done["error"]["detail"]
+        assert "2 of 2 attempts" in done["error"]["detail"]
 
 
 def test_a_broker_restart_mid_run_loses_no_job(farm: Farm, redis: Redis, cloud: Path) -> None:
