@@ -1,0 +1,54 @@
+"""A job sliced in layer ranges merges into exactly the result of one unsplit slice."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.farm import split
+from slicer_core.export import result_to_json
+from slicer_core.parameters import SliceParameters
+from slicer_core.pipeline import slice_point_cloud
+
+
+def tube(points: int = 4000, seed: int = 3) -> np.ndarray:
+    """Two coaxial cylinders (a tube with a hole), seeded."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(0.0, 2.0 * np.pi, points)
+    radius = np.where(rng.random(points) < 0.5, 1.0, 0.6)
+    return np.column_stack(
+        [radius * np.cos(angles), radius * np.sin(angles), rng.uniform(0.0, 1.0, points)]
+    )
+
+
+@pytest.mark.parametrize(
+    ("parameters", "size"),
+    [
+        (SliceParameters(layers=9), 4),
+        (SliceParameters(layers=9), 1),
+        (SliceParameters(layer_thickness=0.15, build_direction=(0.3, 0.1, 1.0)), 2),
+        (SliceParameters(layers=5, cluster_distance=0.2, method="vertical"), 3),
+    ],
+    ids=["auto", "one-layer-parts", "thickness-tilted", "fixed-r-vertical"],
+)
+def test_merged_parts_equal_the_unsplit_slice(
+    tmp_path: Path, parameters: SliceParameters, size: int
+) -> None:
+    points = tube()
+    expected = result_to_json(slice_point_cloud(points, parameters))
+    split.save_plan(tmp_path, split.make_plan(points, parameters), {})
+    plan, _ = split.load_plan(tmp_path)  # as a part sees it: arrays mapped from disk
+    done: list[int] = []
+    for first, stop in reversed(split.ranges(plan.layers, size)):  # any order
+        layers = split.slice_range(plan, first, stop, progress=done.append)
+        split.save_part(tmp_path, first, layers)
+    assert sorted(done) == list(range(plan.layers))
+    merged = split.merge(plan.resolved, split.load_parts(tmp_path))
+    assert result_to_json(merged) == expected
+
+
+def test_ranges_cover_every_layer_once() -> None:
+    assert split.ranges(12, 5) == [(0, 5), (5, 10), (10, 12)]
+    assert split.ranges(3, 5) == [(0, 3)]
