@@ -56,6 +56,28 @@ def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True)
+def _edge_is_free(pts, p, q, grid, segments):  # type: ignore[no-untyped-def]
+    """True when edge p-q touches no alive path segment (except at its own ends)."""
+    x0, y0, cell, nx, ny, head, entry_next, entry_seg = grid
+    seg_a, seg_b, alive = segments
+    i0, i1, j0, j1 = _cell_range(pts, p, q, x0, y0, cell, nx, ny)
+    for ci in range(i0, i1 + 1):
+        for cj in range(j0, j1 + 1):
+            e = head[ci * ny + cj]
+            while e >= 0:
+                s = entry_seg[e]
+                e = entry_next[e]
+                if not alive[s]:
+                    continue
+                a, b = seg_a[s], seg_b[s]
+                if a == p or b == p or a == q or b == q:  # noqa: SIM109 (numba)
+                    continue
+                if _segments_touch(pts, p, q, a, b):
+                    return False
+    return True
+
+
+@njit(cache=True)
 def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
@@ -199,26 +221,13 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
                         continue
                 elif used[c]:
                     continue
-                crossing = False
-                i0, i1, j0, j1 = _cell_range(pts, cur, c, x0, y0, cell, nx, ny)
-                for ci in range(i0, i1 + 1):
-                    for cj in range(j0, j1 + 1):
-                        e = head[ci * ny + cj]
-                        while e >= 0:
-                            s = entry_seg[e]
-                            e = entry_next[e]
-                            if not alive[s]:
-                                continue
-                            a, b = seg_a[s], seg_b[s]
-                            if a == cur or b == cur or a == c or b == c:  # noqa: SIM109 (numba)
-                                continue
-                            if _segments_touch(pts, cur, c, a, b):
-                                crossing = True
-                                break
-                        if crossing:
-                            break
-                    if crossing:
-                        break
+                crossing = not _edge_is_free(
+                    pts,
+                    cur,
+                    c,
+                    (x0, y0, cell, nx, ny, head, entry_next, entry_seg),
+                    (seg_a, seg_b, alive),
+                )
                 if not crossing:
                     chosen = c
                     break
@@ -276,21 +285,8 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
             left_seed = True
         elif left_seed and length >= 3 and d2 <= stop2:
             # Within epsilon of the seed: close if the closing edge is free.
-            status = CLOSED
-            i0, i1, j0, j1 = _cell_range(pts, chosen, seed, x0, y0, cell, nx, ny)
-            for ci in range(i0, i1 + 1):
-                for cj in range(j0, j1 + 1):
-                    e = head[ci * ny + cj]
-                    while e >= 0:
-                        s2 = entry_seg[e]
-                        e = entry_next[e]
-                        if not alive[s2]:
-                            continue
-                        a, b = seg_a[s2], seg_b[s2]
-                        if a == chosen or b == chosen or a == seed or b == seed:  # noqa: SIM109
-                            continue
-                        if _segments_touch(pts, chosen, seed, a, b):
-                            status = STEP_LIMIT
-            if status == CLOSED:
+            grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
+            if _edge_is_free(pts, chosen, seed, grid, (seg_a, seg_b, alive)):
+                status = CLOSED
                 break
     return path[:length].copy(), status
