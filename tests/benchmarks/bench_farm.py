@@ -1,0 +1,130 @@
+"""Farm benchmark (a script, not a test): Celery workers on one big cloud, and overhead.
+
+1. One synthetic cloud of ``--points`` points (a binary PLY of a seeded tube) sliced
+   into ``--layers`` layers, split into ranges of ``--split-layers``: wall time from
+   submission to ``succeeded`` with 1 and with 2 ``slicer worker --concurrency 1``
+   processes (upload time is printed apart).
+2. A small job (3000 points, 8 layers) ``--repeat`` times: submission-to-succeeded
+   time through the embedded pool and through Celery (a warm worker), median and the
+   difference (the Celery path's overhead).
+
+Run: ``.venv/bin/python tests/benchmarks/bench_farm.py [--points 10000000]``
+It starts a throw-away redis-server (from the Debian package) on a free loopback port,
+uses a SQLite store in a temporary data directory shared by API and workers, and stops
+every process it started.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from tests.service.conftest import Live, cylinder, live_server, server_settings  # noqa: E402
+from tests.service.farm.processes import Farm, worker_process  # noqa: E402
+from tests.service.farm.servers import redis_server  # noqa: E402
+
+
+def write_tube_ply(path: Path, points: int, seed: int = 0) -> Path:
+    """A tube (outer radius 1, inner 0.6, height 1) as binary little-endian float32 PLY."""
+    rng = np.random.default_rng(seed)
+    with open(path, "wb") as handle:
+        header = (
+            "ply\nformat binary_little_endian 1.0\n"
+            f"element vertex {points}\n"
+            "property float x\nproperty float y\nproperty float z\nend_header\n"
+        )
+        handle.write(header.encode("ascii"))
+        chunk = 1_000_000
+        for start in range(0, points, chunk):
+            n = min(chunk, points - start)
+            angles = rng.uniform(0.0, 2.0 * np.pi, n)
+            radius = np.where(rng.random(n) < 0.5, 1.0, 0.6)
+            block = np.column_stack(
+                [radius * np.cos(angles), radius * np.sin(angles), rng.uniform(0.0, 1.0, n)]
+            )
+            handle.write(block.astype("<f4").tobytes())
+    return path
+
+
+def run_job(live: Live, cloud: Path, parameters: str, timeout: float) -> dict[str, float]:
+    started = time.perf_counter()
+    response = live.submit(cloud, parameters)
+    assert response.status_code == 202, response.text
+    accepted = time.perf_counter()
+    job = live.wait(response.json()["id"], timeout=timeout)
+    finished = time.perf_counter()
+    assert job["status"] == "succeeded", job
+    return {"upload": accepted - started, "run": finished - accepted, "total": finished - started}
+
+
+def big_cloud(args: argparse.Namespace, root: Path, redis_url: str) -> None:
+    cloud = write_tube_ply(root / "tube.ply", args.points)
+    print(f"cloud: {args.points:,} points, {cloud.stat().st_size / 1e6:.0f} MB binary PLY")
+    parameters = f'{{"layers": {args.layers}}}'
+    parts = -(-args.layers // args.split_layers)
+    for workers in (1, 2):
+        data = root / f"big-{workers}"
+        farm = Farm(data, f"sqlite:///{data / 'jobs.sqlite3'}", redis_url, args.split_layers)
+        farm.lease_s = 60.0
+        overrides: dict[str, Any] = {"max_points": 100_000_000, "job_timeout_s": 7200.0}
+        with ExitStack() as stack:
+            for _ in range(workers):
+                stack.enter_context(worker_process(farm))
+            live = stack.enter_context(live_server(farm.settings(**overrides)))
+            times = run_job(live, cloud, parameters, timeout=args.timeout)
+        print(
+            f"{workers} worker process(es): {times['run']:.1f} s from submission to succeeded "
+            f"({args.layers} layers in {parts} parts; upload and check {times['upload']:.1f} s)"
+        )
+
+
+def overhead(args: argparse.Namespace, root: Path, redis_url: str) -> None:
+    cloud = cylinder(root / "small.xyz")
+    parameters = '{"layers": 8}'
+    embedded, celery = [], []
+    with live_server(server_settings(root / "embedded", workers=1)) as live:
+        run_job(live, cloud, parameters, 60)  # warm-up
+        embedded = [run_job(live, cloud, parameters, 60)["total"] for _ in range(args.repeat)]
+    data = root / "small-celery"
+    farm = Farm(data, f"sqlite:///{data / 'jobs.sqlite3'}", redis_url)
+    with worker_process(farm), live_server(farm.settings()) as live:
+        run_job(live, cloud, parameters, 60)  # warm-up
+        celery = [run_job(live, cloud, parameters, 60)["total"] for _ in range(args.repeat)]
+    e, c = statistics.median(embedded), statistics.median(celery)
+    print(
+        f"small job (3000 points, 8 layers), median of {args.repeat}: embedded pool "
+        f"{e * 1000:.0f} ms, Celery {c * 1000:.0f} ms, overhead {(c - e) * 1000:+.0f} ms"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=10_000_000)
+    parser.add_argument("--layers", type=int, default=200)
+    parser.add_argument("--split-layers", type=int, default=50)
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--timeout", type=float, default=1800.0)
+    parser.add_argument("--skip-big", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="slicer-bench-farm-") as folder:
+        root = Path(folder)
+        with redis_server(root) as redis:
+            overhead(args, root, redis.url)
+            if not args.skip_big:
+                big_cloud(args, root, redis.url)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
