@@ -25,14 +25,15 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from tests.service.conftest import Live, cylinder, live_server, server_settings  # noqa: E402
-from tests.service.farm.processes import Farm, worker_process  # noqa: E402
-from tests.service.farm.servers import redis_server  # noqa: E402
+from tests.service.conftest import Live, cylinder, live_server  # noqa: E402
+from tests.service.farm.processes import Farm, api_process, worker_process  # noqa: E402
+from tests.service.farm.servers import free_port, redis_server  # noqa: E402
 
 
 def write_tube_ply(path: Path, points: int, seed: int = 0) -> Path:
@@ -92,20 +93,28 @@ def big_cloud(args: argparse.Namespace, root: Path, redis_url: str) -> None:
 def overhead(args: argparse.Namespace, root: Path, redis_url: str) -> None:
     cloud = cylinder(root / "small.xyz")
     parameters = '{"layers": 8}'
-    embedded, celery = [], []
-    with live_server(server_settings(root / "embedded", workers=1)) as live:
-        run_job(live, cloud, parameters, 60)  # warm-up
-        embedded = [run_job(live, cloud, parameters, 60)["total"] for _ in range(args.repeat)]
-    data = root / "small-celery"
-    farm = Farm(data, f"sqlite:///{data / 'jobs.sqlite3'}", redis_url)
-    with worker_process(farm), live_server(farm.settings()) as live:
-        run_job(live, cloud, parameters, 60)  # warm-up
-        celery = [run_job(live, cloud, parameters, 60)["total"] for _ in range(args.repeat)]
-    e, c = statistics.median(embedded), statistics.median(celery)
-    print(
-        f"small job (3000 points, 8 layers), median of {args.repeat}: embedded pool "
-        f"{e * 1000:.0f} ms, Celery {c * 1000:.0f} ms, overhead {(c - e) * 1000:+.0f} ms"
-    )
+    runs: dict[str, list[dict[str, float]]] = {}
+    for name, queue in (("embedded pool", "local"), ("Celery", "celery")):
+        data = root / f"small-{queue}"
+        farm = Farm(data, f"sqlite:///{data / 'jobs.sqlite3'}", redis_url)
+        port = free_port()
+        url = f"http://127.0.0.1:{port}"
+        with ExitStack() as stack:
+            if queue == "celery":
+                stack.enter_context(worker_process(farm))
+            stack.enter_context(api_process(farm, port, SLICER_QUEUE=queue, SLICER_WORKERS="1"))
+            client = stack.enter_context(httpx.Client(base_url=url, timeout=60))
+            live = Live(url, farm.settings(), client)
+            run_job(live, cloud, parameters, 60)  # warm-up
+            runs[name] = [run_job(live, cloud, parameters, 60) for _ in range(args.repeat)]
+    print(f"small job (3000 points, 8 layers), median of {args.repeat} (ms):")
+    medians = {}
+    for name, results in runs.items():
+        medians[name] = {key: statistics.median(r[key] for r in results) for key in results[0]}
+        upload, run, total = (medians[name][k] * 1000 for k in ("upload", "run", "total"))
+        print(f"  {name:13s} total {total:5.0f}  (POST {upload:4.0f}, 202 to succeeded {run:5.0f})")
+    extra = medians["Celery"]["total"] - medians["embedded pool"]["total"]
+    print(f"  Celery path overhead: {extra * 1000:+.0f} ms")
 
 
 def main() -> int:
@@ -116,11 +125,15 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--timeout", type=float, default=1800.0)
     parser.add_argument("--skip-big", action="store_true")
+    parser.add_argument("--skip-small", action="store_true")
+    parser.add_argument("--keep", type=Path, help="work in this folder and keep it (logs)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="slicer-bench-farm-") as folder:
-        root = Path(folder)
+        root = Path(folder) if args.keep is None else args.keep
+        root.mkdir(parents=True, exist_ok=True)
         with redis_server(root) as redis:
-            overhead(args, root, redis.url)
+            if not args.skip_small:
+                overhead(args, root, redis.url)
             if not args.skip_big:
                 big_cloud(args, root, redis.url)
     return 0

@@ -112,12 +112,12 @@ def worker_process(farm: Farm, *, concurrency: int = 1) -> Iterator[subprocess.P
 
 
 @contextmanager
-def api_process(farm: Farm, port: int) -> Iterator[subprocess.Popen[bytes]]:
-    """``slicer serve`` with queue=celery, ready when this yields."""
+def api_process(farm: Farm, port: int, **env: str) -> Iterator[subprocess.Popen[bytes]]:
+    """``slicer serve`` (queue=celery unless ``env`` overrides), ready when this yields."""
     process = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
         cwd=REPO,
-        env=farm.env(),
+        env=farm.env(**env),
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
