@@ -20,6 +20,10 @@ def contour_segments(
     Returns
     -------
     starts, ends : (s, 2) float64
+    exact : bool
+        False skips the ball check: the result may then exceed the true distance,
+        by at most half a sample step when the point is near the segments (enough
+        for thresholds, not for the accuracy metric).
     """
     starts, ends = [], []
     for ring, is_closed in zip(rings, closed, strict=True):
@@ -41,6 +45,8 @@ def distances_to_segments(
     points: NDArray[np.float64],
     starts: NDArray[np.float64],
     ends: NDArray[np.float64],
+    *,
+    exact: bool = True,
 ) -> NDArray[np.float64]:
     """Distance from each point to the nearest of the segments (formula 10), exactly.
 
@@ -80,14 +86,16 @@ def distances_to_segments(
     # Samples longer than step / 2 apart along a segment: the exact nearest segment
     # has a sample within best + step / 2 (half the longest piece, to be safe).
     reach = best + float((lengths / pieces).max()) / 2
+    if not exact:
+        return best
     uncovered = np.flatnonzero((sample_distance[:, -1] < reach) & (len(samples) > k))
     if len(uncovered):
         balls = tree.query_ball_point(points[uncovered], r=reach[uncovered])
         sizes = np.fromiter((len(b) for b in balls), dtype=np.intp, count=len(balls))
         rows = np.repeat(uncovered, sizes)
         segment = owner[np.fromiter(chain.from_iterable(balls), dtype=np.intp)]
-        exact = _point_segment(points[rows], starts[segment], ends[segment])
-        np.minimum.at(best, rows, exact)
+        checked = _point_segment(points[rows], starts[segment], ends[segment])
+        np.minimum.at(best, rows, checked)
     return best
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from itertools import chain
-
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
@@ -46,16 +44,10 @@ def classify_points(
     if radii is None:
         pairs = tree.query_pairs(cluster_distance, output_type="ndarray")
     else:
-        found = tree.query_ball_point(points, r=radii, return_sorted=False)
-        lengths = np.fromiter((len(f) for f in found), dtype=np.intp, count=n)
-        pairs = np.column_stack(
-            [np.repeat(np.arange(n), lengths), np.fromiter(chain.from_iterable(found), np.intp)]
-        )
         # Joined only when each is within the other's radius: closer than the smaller.
-        key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
-        unique, counts = np.unique(key, return_counts=True)
-        mutual = unique[counts == 2]
-        pairs = np.column_stack([mutual // n, mutual % n])
+        pairs = tree.query_pairs(float(np.max(radii)), output_type="ndarray")
+        gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[gap <= np.minimum(radii[pairs[:, 0]], radii[pairs[:, 1]])]
     graph = coo_matrix(
         (np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
     )

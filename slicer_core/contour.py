@@ -81,13 +81,14 @@ def trace_contour(
     if m < 3:
         return TracedRing(points.copy(), False, f"class has {m} point(s), a ring needs 3")
     k_max = min(m - 1, max(neighbors * _GROWTH, neighbors + 1))
-    _, idx = cKDTree(points).query(points, k=k_max + 1)
-    table = np.where(idx[:, 1:] < m, idx[:, 1:], -1).astype(np.int64)
+    tree = cKDTree(points)
     extent = float(np.ptp(points, axis=0).max())
     cell = max(max_step, extent / 2048.0, 1e-12)
     k = int(min(neighbors, k_max))
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS):
+        _, idx = tree.query(points, k=k + 1)
+        table = np.where(idx[:, 1:] < m, idx[:, 1:], -1).astype(np.int64)
         path, status = _trace_kernel.trace(
             points, table, k, float(max_step), float(stop_distance), cell, _MIN_TURN
         )
@@ -121,7 +122,7 @@ def _judge(
     outside = ~shapely.contains_xy(polygon, points[:, 0], points[:, 1])
     if outside.any():
         starts, ends = ring, np.roll(ring, -1, axis=0)
-        far = distances_to_segments(points[outside], starts, ends) > max_step
+        far = distances_to_segments(points[outside], starts, ends, exact=False) > max_step
         stray = int(far.sum())
         if stray > _STRAY_FRACTION * len(points):
             return TracedRing(

@@ -17,7 +17,7 @@ from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
-from slicer_core.spacing import local_spacing, point_spacing
+from slicer_core.spacing import point_spacing, spacing_profile
 from slicer_core.topology import nest_rings, signed_area
 
 Progress = Callable[[int, int], None]
@@ -92,11 +92,12 @@ def slice_point_cloud(
         layer_thickness=parameters.layer_thickness,
         max_layers=parameters.max_layers,
     )
-    resolved = resolve_parameters(
-        parameters, point_spacing=point_spacing(cloud), layer_thickness=thickness
-    )
     # Automatic r follows the local density (see classify_points).
-    local = local_spacing(cloud) if parameters.cluster_distance is None else None
+    if parameters.cluster_distance is None:
+        spacing, local = spacing_profile(cloud)
+    else:
+        spacing, local = point_spacing(cloud), None
+    resolved = resolve_parameters(parameters, point_spacing=spacing, layer_thickness=thickness)
     starts, stops = slab_bounds(z, heights, thickness / 2)
     total = len(heights)
     if progress is not None:
@@ -206,7 +207,7 @@ def _trace_class(
         return [(members, traced)]
     if traced.closed:
         ring = traced.points
-        d = distances_to_segments(projected[members], ring, np.roll(ring, -1, axis=0))
+        d = distances_to_segments(projected[members], ring, np.roll(ring, -1, axis=0), exact=False)
         inside = shapely.contains_xy(
             shapely.Polygon(ring), projected[members, 0], projected[members, 1]
         )
@@ -289,7 +290,8 @@ def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: 
 
 def _median_depth(members: NDArray[np.float64], ring: NDArray[np.float64]) -> float:
     """Median distance from a class's points ``(m, 2)`` to its ring ``(L, 2)``."""
-    return float(np.median(distances_to_segments(members, ring, np.roll(ring, -1, axis=0))))
+    d = distances_to_segments(members, ring, np.roll(ring, -1, axis=0), exact=False)
+    return float(np.median(d))
 
 
 def _layer_error(slab: NDArray[np.float64], contours: list[Contour]) -> LayerError:

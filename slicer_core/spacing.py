@@ -57,12 +57,20 @@ def point_spacing(
 
 
 def local_spacing(points: NDArray[np.float64], *, neighbors: int = 6) -> NDArray[np.float64]:
-    """Each point's own spacing, on the scale of :func:`point_spacing`.
+    """Each point's own spacing, on the scale of :func:`point_spacing`."""
+    return spacing_profile(points, neighbors=neighbors)[1]
 
-    The distance to the ``neighbors``-th nearest point (steadier than the nearest
-    alone), rescaled so that its median over the cloud equals the median
-    nearest-neighbour distance: in a uniform cloud every value is about the spacing,
-    where the cloud is 10 times sparser about 3 times that.
+
+def spacing_profile(
+    points: NDArray[np.float64], *, neighbors: int = 6
+) -> tuple[float, NDArray[np.float64]]:
+    """The cloud's spacing and each point's own spacing, from one neighbour query.
+
+    The local value is the distance to the ``neighbors``-th nearest point (steadier
+    than the nearest alone), rescaled so that its median over the cloud equals the
+    median nearest-neighbour distance: in a uniform cloud every value is about the
+    spacing, where the cloud is 10 times sparser about 3 times that. The spacing is
+    the median distance to the nearest distinct point, over every point.
 
     Parameters
     ----------
@@ -71,18 +79,28 @@ def local_spacing(points: NDArray[np.float64], *, neighbors: int = 6) -> NDArray
 
     Returns
     -------
-    (n,) float64, > 0
+    spacing : float
+    local : (n,) float64, > 0
+
+    Raises
+    ------
+    PointCloudError
+        With fewer than two distinct points.
     """
     points = np.asarray(points, dtype=np.float64)
     k = min(neighbors, len(points) - 1)
     if k < 1:
-        return np.ones(len(points))
+        raise PointCloudError("the point spacing needs at least two distinct points")
     distances, _ = cKDTree(points).query(points, k=k + 1, workers=-1)
-    nearest = distances[:, 1]
-    kth = distances[:, k]
-    positive = nearest[nearest > 0]
-    scale = float(np.median(positive)) / float(np.median(kth)) if len(positive) else 1.0
-    local = kth * scale
-    floor = float(np.median(positive)) * 1e-3 if len(positive) else 1.0
-    result: NDArray[np.float64] = np.maximum(local, floor)
-    return result
+    distances = distances[:, 1:]
+    # The nearest distinct neighbour: skip exact duplicates (distance 0).
+    first = np.argmax(distances > 0, axis=1)
+    nearest = distances[np.arange(len(points)), first]
+    nearest = nearest[nearest > 0]
+    if len(nearest) == 0:
+        raise PointCloudError("the point spacing needs at least two distinct points")
+    spacing = float(np.median(nearest))
+    kth = distances[:, -1]
+    scale = spacing / float(np.median(kth))
+    local: NDArray[np.float64] = np.maximum(kth * scale, spacing * 1e-3)
+    return spacing, local
