@@ -170,3 +170,17 @@ def _worker_of(farm: Farm, job_id: str, workers: tuple[int, ...]) -> int:
             time.sleep(0.05)
     finally:
         store.close()
+
+
+def test_cancel_reaches_a_running_job_and_a_split_one(farm: Farm, cloud: Path) -> None:
+    with worker_process(farm, concurrency=2), live_server(farm.settings()) as live:
+        whole = live.submit(cloud, '{"layers": 4}', hook="slow:0.5").json()
+        parts = live.submit(cloud, '{"layers": 12}', hook="slow:0.3").json()  # split
+        for job in (whole, parts):
+            live.wait(job["id"], lambda j: j["progress"]["layers_done"] >= 1, timeout=30)
+        started = time.monotonic()
+        for job in (whole, parts):
+            assert live.client.delete(f"/v1/jobs/{job['id']}").status_code == 202
+        done = [live.wait(job["id"], timeout=5) for job in (whole, parts)]
+        assert [job["status"] for job in done] == ["cancelled", "cancelled"], done
+        assert time.monotonic() - started < 3.0
