@@ -24,7 +24,7 @@ from slicer_core.auto import resolve_parameters
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.result import Layer, SliceResult
-from slicer_core.spacing import local_spacing, point_spacing
+from slicer_core.spacing import point_spacing, spacing_profile
 
 PLAN_DIR = "plan"
 
@@ -50,7 +50,11 @@ class Plan:
 
 
 def make_plan(points: NDArray[np.float64], parameters: SliceParameters) -> Plan:
-    """The plan of ``slice_point_cloud(points, parameters)``, step for step."""
+    """The plan of ``slice_point_cloud(points, parameters)``, step for step.
+
+    It mirrors the start of ``slice_point_cloud``; when that changes, this must follow
+    (``tests/service/farm/test_split.py`` fails until it does).
+    """
     cloud = pipeline._validated(points)
     rotation = rotation_to_z(parameters.build_direction)
     if not np.array_equal(rotation, np.eye(3)):
@@ -65,10 +69,12 @@ def make_plan(points: NDArray[np.float64], parameters: SliceParameters) -> Plan:
         layer_thickness=parameters.layer_thickness,
         max_layers=parameters.max_layers,
     )
-    resolved = resolve_parameters(
-        parameters, point_spacing=point_spacing(cloud), layer_thickness=thickness
-    )
-    local = local_spacing(cloud) if parameters.cluster_distance is None else None
+    local: NDArray[np.float64] | None
+    if parameters.cluster_distance is None:
+        spacing, local = spacing_profile(cloud)
+    else:
+        spacing, local = point_spacing(cloud), None
+    resolved = resolve_parameters(parameters, point_spacing=spacing, layer_thickness=thickness)
     starts, stops = slab_bounds(z, heights, thickness / 2)
     return Plan(cloud, local, heights, starts, stops, resolved)
 
