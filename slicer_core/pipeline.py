@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -78,6 +79,50 @@ def slice_point_cloud(
     ParameterError
         A plan beyond ``parameters.max_layers``.
     """
+    plan = plan_slice(points, parameters)
+    if progress is not None:
+        progress(0, plan.layers)
+    layers = slice_layers(
+        plan, 0, plan.layers, progress=None if progress is None else _counting(progress, plan)
+    )
+    return assemble(plan, layers)
+
+
+@dataclass(frozen=True)
+class SlicePlan:
+    """What every layer of a slice needs, computed once (see :func:`plan_slice`).
+
+    Attributes
+    ----------
+    cloud : (n, 3) float64
+        The points rotated so the build direction is +z, sorted by z.
+    local : (n,) float64 or None
+        Each point's local spacing (automatic r only).
+    heights : (L,) float64
+    starts, stops : (L,) intp
+        Slab ``i`` is ``cloud[starts[i]:stops[i]]``.
+    resolved : ResolvedParameters
+    """
+
+    cloud: NDArray[np.float64]
+    local: NDArray[np.float64] | None
+    heights: NDArray[np.float64]
+    starts: NDArray[np.intp]
+    stops: NDArray[np.intp]
+    resolved: ResolvedParameters
+
+    @property
+    def layers(self) -> int:
+        """Number of layers of the plan."""
+        return len(self.heights)
+
+
+def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> SlicePlan:
+    """Validate, rotate, sort by height, plan the layers and resolve the parameters.
+
+    Raises as :func:`slice_point_cloud` does. Slicing the plan's layers in any ranges
+    (:func:`slice_layers`) and assembling them gives exactly ``slice_point_cloud``.
+    """
     cloud = _validated(points)
     rotation = rotation_to_z(parameters.build_direction)
     if not np.array_equal(rotation, np.eye(3)):
@@ -93,23 +138,42 @@ def slice_point_cloud(
         max_layers=parameters.max_layers,
     )
     # Automatic r follows the local density (see classify_points).
+    local: NDArray[np.float64] | None
     if parameters.cluster_distance is None:
         spacing, local = spacing_profile(cloud)
     else:
         spacing, local = point_spacing(cloud), None
     resolved = resolve_parameters(parameters, point_spacing=spacing, layer_thickness=thickness)
     starts, stops = slab_bounds(z, heights, thickness / 2)
-    total = len(heights)
-    if progress is not None:
-        progress(0, total)
+    return SlicePlan(cloud, local, heights, starts, stops, resolved)
+
+
+def slice_layers(
+    plan: SlicePlan, first: int, stop: int, *, progress: Callable[[int], None] | None = None
+) -> list[Layer]:
+    """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one."""
     layers = []
-    for index, height in enumerate(heights):
-        slab = cloud[starts[index] : stops[index]]
-        slab_local = None if local is None else local[starts[index] : stops[index]]
-        layers.append(_slice_layer(index, float(height), slab, slab_local, resolved))
+    for index in range(first, stop):
+        begin, end = int(plan.starts[index]), int(plan.stops[index])
+        local = None if plan.local is None else plan.local[begin:end]
+        layers.append(
+            _slice_layer(
+                index, float(plan.heights[index]), plan.cloud[begin:end], local, plan.resolved
+            )
+        )
         if progress is not None:
-            progress(index + 1, total)
-    return SliceResult(parameters=resolved, layers=tuple(layers), metrics=_metrics(layers))
+            progress(index)
+    return layers
+
+
+def assemble(plan: SlicePlan, layers: Sequence[Layer]) -> SliceResult:
+    """The result of a plan's layers (any order), as :func:`slice_point_cloud` gives it."""
+    ordered = sorted(layers, key=lambda layer: layer.index)
+    return SliceResult(parameters=plan.resolved, layers=tuple(ordered), metrics=_metrics(ordered))
+
+
+def _counting(progress: Progress, plan: SlicePlan) -> Callable[[int], None]:
+    return lambda index: progress(index + 1, plan.layers)
 
 
 def _validated(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -324,4 +388,12 @@ def _frozen(array: NDArray[np.float64]) -> NDArray[np.float64]:
     return array
 
 
-__all__ = ["ParameterError", "Progress", "slice_point_cloud"]
+__all__ = [
+    "ParameterError",
+    "Progress",
+    "SlicePlan",
+    "assemble",
+    "plan_slice",
+    "slice_layers",
+    "slice_point_cloud",
+]
