@@ -85,7 +85,7 @@ def slice_point_cloud(
     layers = slice_layers(
         plan, 0, plan.layers, progress=None if progress is None else _counting(progress, plan)
     )
-    return assemble(plan, layers)
+    return assemble(plan.resolved, layers)
 
 
 @dataclass(frozen=True)
@@ -155,21 +155,19 @@ def slice_layers(
     layers = []
     for index in range(first, stop):
         begin, end = int(plan.starts[index]), int(plan.stops[index])
-        local = None if plan.local is None else plan.local[begin:end]
-        layers.append(
-            _slice_layer(
-                index, float(plan.heights[index]), plan.cloud[begin:end], local, plan.resolved
-            )
-        )
+        # np.asarray: the plan's arrays may be memory-mapped (a split job's saved plan).
+        slab = np.asarray(plan.cloud[begin:end])
+        local = None if plan.local is None else np.asarray(plan.local[begin:end])
+        layers.append(_slice_layer(index, float(plan.heights[index]), slab, local, plan.resolved))
         if progress is not None:
             progress(index)
     return layers
 
 
-def assemble(plan: SlicePlan, layers: Sequence[Layer]) -> SliceResult:
+def assemble(parameters: ResolvedParameters, layers: Sequence[Layer]) -> SliceResult:
     """The result of a plan's layers (any order), as :func:`slice_point_cloud` gives it."""
     ordered = sorted(layers, key=lambda layer: layer.index)
-    return SliceResult(parameters=plan.resolved, layers=tuple(ordered), metrics=_metrics(ordered))
+    return SliceResult(parameters=parameters, layers=tuple(ordered), metrics=_metrics(ordered))
 
 
 def _counting(progress: Progress, plan: SlicePlan) -> Callable[[int], None]:

@@ -1,107 +1,30 @@
 """Slice one job in layer ranges: the pipeline's plan, computed once, then any range of it.
 
-``slicer_core.pipeline.slice_point_cloud`` works on whole clouds. A split job computes the
-same plan (rotation, height order, heights, resolved parameters, local spacing, slab
-bounds) once, saves it next to the attempt's files, and each part slices its range of
-layers with the pipeline's own per-layer function. The merged layers are the very values
-an unsplit run computes (``tests/service/farm/test_split.py`` holds that equality).
+A split job computes the plan of ``slicer_core.pipeline`` (``plan_slice``) once, saves it
+next to the attempt's files, and each part slices its range with ``slice_layers``; the
+merged layers (``assemble``) are the very values an unsplit run computes
+(``tests/service/farm/test_split.py`` holds that equality).
 """
 
 from __future__ import annotations
 
 import json
 import pickle
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from slicer_core import pipeline
-from slicer_core.auto import resolve_parameters
-from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
-from slicer_core.parameters import ResolvedParameters, SliceParameters
-from slicer_core.result import Layer, SliceResult
-from slicer_core.spacing import point_spacing, spacing_profile
+from slicer_core.parameters import ResolvedParameters
+from slicer_core.pipeline import SlicePlan as Plan
+from slicer_core.pipeline import assemble as merge
+from slicer_core.pipeline import plan_slice as make_plan
+from slicer_core.pipeline import slice_layers as slice_range
+from slicer_core.result import Layer
 
 PLAN_DIR = "plan"
 
-
-@dataclass(frozen=True)
-class Plan:
-    """What every layer of a slice needs: the cloud in height order and the layer plan.
-
-    ``cloud`` is ``(n, 3)`` rotated so the build direction is +z and sorted by z;
-    slab ``i`` is ``cloud[starts[i]:stops[i]]`` at ``heights[i]``.
-    """
-
-    cloud: NDArray[np.float64]
-    local: NDArray[np.float64] | None
-    heights: NDArray[np.float64]
-    starts: NDArray[np.intp]
-    stops: NDArray[np.intp]
-    resolved: ResolvedParameters
-
-    @property
-    def layers(self) -> int:
-        return len(self.heights)
-
-
-def make_plan(points: NDArray[np.float64], parameters: SliceParameters) -> Plan:
-    """The plan of ``slice_point_cloud(points, parameters)``, step for step.
-
-    It mirrors the start of ``slice_point_cloud``; when that changes, this must follow
-    (``tests/service/farm/test_split.py`` fails until it does).
-    """
-    cloud = pipeline._validated(points)
-    rotation = rotation_to_z(parameters.build_direction)
-    if not np.array_equal(rotation, np.eye(3)):
-        cloud = cloud @ rotation.T
-    order = np.argsort(cloud[:, 2], kind="stable")
-    cloud = cloud[order]
-    z = cloud[:, 2]
-    heights, thickness = plan_heights(
-        float(z[0]),
-        float(z[-1]),
-        layers=parameters.layers,
-        layer_thickness=parameters.layer_thickness,
-        max_layers=parameters.max_layers,
-    )
-    local: NDArray[np.float64] | None
-    if parameters.cluster_distance is None:
-        spacing, local = spacing_profile(cloud)
-    else:
-        spacing, local = point_spacing(cloud), None
-    resolved = resolve_parameters(parameters, point_spacing=spacing, layer_thickness=thickness)
-    starts, stops = slab_bounds(z, heights, thickness / 2)
-    return Plan(cloud, local, heights, starts, stops, resolved)
-
-
-def slice_range(
-    plan: Plan, first: int, stop: int, *, progress: Callable[[int], None] | None = None
-) -> list[Layer]:
-    """Layers ``first .. stop - 1`` of the plan; ``progress(index)`` after each one."""
-    layers = []
-    for index in range(first, stop):
-        begin, end = int(plan.starts[index]), int(plan.stops[index])
-        slab = np.asarray(plan.cloud[begin:end])
-        local = None if plan.local is None else np.asarray(plan.local[begin:end])
-        layers.append(
-            pipeline._slice_layer(index, float(plan.heights[index]), slab, local, plan.resolved)
-        )
-        if progress is not None:
-            progress(index)
-    return layers
-
-
-def merge(resolved: ResolvedParameters, layers: list[Layer]) -> SliceResult:
-    """The result of all layers, as ``slice_point_cloud`` builds it."""
-    ordered = sorted(layers, key=lambda layer: layer.index)
-    return SliceResult(
-        parameters=resolved, layers=tuple(ordered), metrics=pipeline._metrics(ordered)
-    )
+__all__ = ["PLAN_DIR", "Plan", "make_plan", "merge", "slice_range"]
 
 
 def ranges(layers: int, size: int) -> list[tuple[int, int]]:
