@@ -1,6 +1,6 @@
 """Read benchmark (a script, not a test): seconds and peak memory of load_point_cloud.
 
-Writes a 10M-point binary PLY (float32 x, y, z) and a 2M-line XYZ file to a temporary
+Writes a 10M-point binary PLY (float32, and float64) and a 2M-line XYZ file to a temporary
 folder, then reads each in fresh subprocesses and prints the best read time, the peak of
 numpy/Python allocations (tracemalloc), the growth of the resident set (the ru_maxrss
 high-water mark after the read minus VmRSS just before it) and their ratio to the file
@@ -43,16 +43,17 @@ print(json.dumps({"seconds": seconds, "rss_kib": grown, "heap": heap, "points": 
 """
 
 
-def _write_ply(path: Path, points: int, rng: np.random.Generator) -> None:
+def _write_ply(path: Path, points: int, rng: np.random.Generator, *, double: bool = False) -> None:
+    kind, dtype = ("double", "<f8") if double else ("float", "<f4")
     header = (
         f"ply\nformat binary_little_endian 1.0\nelement vertex {points}\n"
-        "property float x\nproperty float y\nproperty float z\nend_header\n"
+        f"property {kind} x\nproperty {kind} y\nproperty {kind} z\nend_header\n"
     )
     with path.open("wb") as handle:
         handle.write(header.encode())
         for start in range(0, points, 1_000_000):
             count = min(1_000_000, points - start)
-            handle.write(rng.normal(size=(count, 3)).astype("<f4").tobytes())
+            handle.write(rng.normal(size=(count, 3)).astype(dtype).tobytes())
 
 
 def _write_xyz(path: Path, lines: int, rng: np.random.Generator) -> None:
@@ -92,9 +93,13 @@ def main() -> None:
     report = {}
     with tempfile.TemporaryDirectory(prefix="bench_read_") as folder:
         ply, xyz = Path(folder) / "big.ply", Path(folder) / "big.xyz"
+        ply64 = Path(folder) / "big64.ply"
         _write_ply(ply, args.ply_points, rng)
+        _write_ply(ply64, args.ply_points, rng, double=True)
         _write_xyz(xyz, args.xyz_lines, rng)
-        for label, path in (("binary PLY", ply), ("XYZ", xyz)):
+        # float32 files cannot stay under 2x: the float64 (n, 3) result alone is 2x.
+        cases = (("PLY float", ply), ("PLY double", ply64), ("XYZ", xyz))
+        for label, path in cases:
             report[label] = result = _measure(path, args.runs)
             print(
                 f"{label:10s} {result['points']:>10,d} points  {result['file_mb']:7.1f} MB file"
