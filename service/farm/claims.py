@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import time
 
-from sqlalchemy import func, select, update
+from sqlalchemy import select, update
 
 from service.store import JobRecord, JobStatus, JobStore
-from service.store.status import sources_of
 from service.store.tables import jobs
 
 
@@ -25,30 +24,8 @@ def claim_job(store: JobStore, job_id: str, lease_owner: str, lease_s: float) ->
         row = conn.execute(select(jobs.c.status, jobs.c.attempt).where(jobs.c.id == job_id)).first()
     if row is None or row.status != JobStatus.QUEUED.value:
         return None
-    now = time.time()
-    statement = (
-        update(jobs)
-        .where(
-            jobs.c.id == job_id,
-            jobs.c.status.in_(sources_of(JobStatus.RUNNING)),
-            jobs.c.status == JobStatus.QUEUED.value,
-            jobs.c.attempt == row.attempt,
-        )
-        .values(
-            status=JobStatus.RUNNING.value,
-            attempt=row.attempt + 1,
-            lease_owner=lease_owner,
-            lease_expires_at=now + lease_s,
-            attempt_started_at=now,
-            started_at=func.coalesce(jobs.c.started_at, now),
-            worker_pid=None,
-            layers_done=0,
-            updated_at=now,
-        )
-    )
-    with store.engine.begin() as conn:
-        if conn.execute(statement).rowcount != 1:
-            return None
+    if not store.claim(job_id, row.attempt, lease_owner, lease_s, queued_only=True):
+        return None
     return store.get(job_id)
 
 

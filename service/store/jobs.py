@@ -200,23 +200,44 @@ class JobStore:
                 ).first()
             if row is None:
                 return None
-            now = time.time()
-            claimed = self._update(
-                row.id,
-                jobs.c.status.in_(sources_of(JobStatus.RUNNING)),
-                jobs.c.attempt == row.attempt,
-                status=JobStatus.RUNNING.value,
-                attempt=row.attempt + 1,
-                lease_owner=lease_owner,
-                lease_expires_at=now + lease_s,
-                attempt_started_at=now,
-                started_at=func.coalesce(jobs.c.started_at, now),
-                worker_pid=None,
-                layers_done=0,
-            )
-            if claimed:
+            if self.claim(row.id, row.attempt, lease_owner, lease_s):
                 return self.get(row.id)
         return None
+
+    def claim(
+        self,
+        job_id: str,
+        attempt: int,
+        lease_owner: str,
+        lease_s: float,
+        *,
+        queued_only: bool = False,
+    ) -> bool:
+        """Start attempt ``attempt + 1`` if the job's counter is still ``attempt``.
+
+        One conditional update: of two claimers that read the same counter exactly
+        one wins. ``queued_only`` refuses jobs that are not queued (a worker claiming
+        the job a message names).
+        """
+        now = time.time()
+        conditions = [
+            jobs.c.status.in_(sources_of(JobStatus.RUNNING)),
+            jobs.c.attempt == attempt,
+        ]
+        if queued_only:
+            conditions.append(jobs.c.status == JobStatus.QUEUED.value)
+        return self._update(
+            job_id,
+            *conditions,
+            status=JobStatus.RUNNING.value,
+            attempt=attempt + 1,
+            lease_owner=lease_owner,
+            lease_expires_at=now + lease_s,
+            attempt_started_at=now,
+            started_at=func.coalesce(jobs.c.started_at, now),
+            worker_pid=None,
+            layers_done=0,
+        )
 
     def set_worker_pid(self, job_id: str, attempt: int, pid: int) -> bool:
         """Record the process running this attempt."""
