@@ -6,7 +6,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -18,9 +17,9 @@ import pytest
 
 from service.store import JobStore
 from tests.service.conftest import Live, live_server, server_settings
+from tests.service.servers import popen_serve, wait_ready
 
 pytestmark = pytest.mark.slow
-REPO = Path(__file__).resolve().parents[2]
 
 
 def worker_pid(live: Live, job_id: str) -> int:
@@ -131,25 +130,9 @@ def server_process(data_dir: Path, port: int) -> Iterator[subprocess.Popen[bytes
         "SLICER_TEST_HOOKS": "true",
         "SLICER_LOG_LEVEL": "WARNING",
     }
-    process = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
-        cwd=REPO,
-        env=env,
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    process = popen_serve(env, port)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("slicer serve did not become ready")
-            time.sleep(0.1)
+        wait_ready(process, port)
         yield process
     finally:
         with_group = process.poll() is None

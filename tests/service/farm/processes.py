@@ -18,11 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import httpx
-
 from service.settings import Settings
 from service.store import JobStore
 from tests.service.conftest import server_settings
+from tests.service.servers import popen_serve, wait_ready
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -114,25 +113,9 @@ def worker_process(farm: Farm, *, concurrency: int = 1) -> Iterator[subprocess.P
 @contextmanager
 def api_process(farm: Farm, port: int, **env: str) -> Iterator[subprocess.Popen[bytes]]:
     """``slicer serve`` (queue=celery unless ``env`` overrides), ready when this yields."""
-    process = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
-        cwd=REPO,
-        env=farm.env(**env),
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    process = popen_serve(farm.env(**env), port)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("slicer serve did not become ready")
-            time.sleep(0.1)
+        wait_ready(process, port)
         yield process
     finally:
         _stop_group(process)
