@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+
+from slicer_core._grid import bucket_points, cell_of, grid_shape
 
 
 def classify_points(
@@ -19,7 +19,7 @@ def classify_points(
 
     These are exactly the classes of conditions (1) and (2) of the paper: any two
     classes are farther apart than r, and any two points of a class are linked by a
-    chain of steps shorter than r. O(n log n) with a KD-tree pair query.
+    chain of steps shorter than r. Union-find over a grid, about linear in n.
 
     Parameters
     ----------
@@ -40,22 +40,62 @@ def classify_points(
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.intp)
-    tree = cKDTree(points)
+    points = np.ascontiguousarray(points, dtype=np.float64)
     if radii is None:
-        pairs = tree.query_pairs(cluster_distance, output_type="ndarray")
-    else:
-        # Joined only when each is within the other's radius: closer than the smaller.
-        pairs = tree.query_pairs(float(np.max(radii)), output_type="ndarray")
-        gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-        pairs = pairs[gap <= np.minimum(radii[pairs[:, 0]], radii[pairs[:, 1]])]
-    graph = coo_matrix(
-        (np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
-    )
-    _, labels = connected_components(graph, directed=False)
-    # Renumber by first appearance so the order does not depend on scipy internals.
-    _, first = np.unique(labels, return_index=True)
-    order = np.argsort(first)
-    remap = np.empty_like(order)
-    remap[order] = np.arange(len(order))
-    result: NDArray[np.intp] = remap[labels].astype(np.intp)
-    return result
+        radii = np.full(n, float(cluster_distance))
+    radii = np.ascontiguousarray(radii, dtype=np.float64)
+    labels: NDArray[np.intp] = _components(points, radii).astype(np.intp)
+    return labels
+
+
+@njit(cache=True, nogil=True)
+def _root(parent, i):  # type: ignore[no-untyped-def]
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]  # path halving
+        i = parent[i]
+    return i
+
+
+@njit(cache=True, nogil=True)
+def _components(points, radii):  # type: ignore[no-untyped-def]
+    """Labels of the components joining i, j when ``|p_i - p_j| <= min(r_i, r_j)``.
+
+    Union-find over a grid of median-radius cells: each point scans the cells within
+    its own radius for later points (a joined pair is within both radii).
+    """
+    n = points.shape[0]
+    x0 = points[:, 0].min()
+    y0 = points[:, 1].min()
+    cell, nx, ny = grid_shape(x0, y0, points[:, 0].max(), points[:, 1].max(), np.median(radii), n)
+    start, items = bucket_points(points, x0, y0, cell, nx, ny)
+    parent = np.arange(n)
+    for p in range(n):
+        px, py, rp = points[p, 0], points[p, 1], radii[p]
+        i0, j0 = cell_of(px - rp, py - rp, x0, y0, cell, nx, ny)
+        i1, j1 = cell_of(px + rp, py + rp, x0, y0, cell, nx, ny)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                c = i * ny + j
+                for e in range(start[c], start[c + 1]):
+                    q = items[e]
+                    if q <= p:
+                        continue
+                    reach = min(rp, radii[q])
+                    dx = points[q, 0] - px
+                    dy = points[q, 1] - py
+                    if dx * dx + dy * dy <= reach * reach:
+                        a = _root(parent, p)
+                        b = _root(parent, q)
+                        if a != b:
+                            parent[max(a, b)] = min(a, b)
+    # Number the classes by their first point in input order.
+    labels = np.empty(n, dtype=np.int64)
+    label_of_root = np.full(n, -1, dtype=np.int64)
+    count = 0
+    for p in range(n):
+        root = _root(parent, p)
+        if label_of_root[root] < 0:
+            label_of_root[root] = count
+            count += 1
+        labels[p] = label_of_root[root]
+    return labels

@@ -5,11 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
+from slicer_core._grid import bucket_points, cell_of, grid_shape
 from slicer_core.errors import ParameterError
-
-_FIRST_K = 8
 
 
 def project_slab(
@@ -158,41 +156,84 @@ def _nearest_column_neighbour(
 ) -> NDArray[np.intp]:
     """For each query, the candidate nearest in 3D among those within ``radius`` in xy.
 
-    Exact: asks the 3D tree for the k nearest, keeps the first within the column,
-    and doubles k for the queries that may still have a column neighbour further out
-    (the k-th 3D distance is below the largest possible 3D distance of one).
+    Exact: the candidates are bucketed in a grid of ``radius`` cells in xy and every
+    candidate of the cells a query's column touches is measured (ties: the lower
+    index).
+
+    Parameters
+    ----------
+    queries : (q, 3) float64
+    candidates : (c, 3) float64
+    radius : float
 
     Returns
     -------
-    (len(queries),) intp
+    (q,) intp
         Index into ``candidates``, or -1 where the column neighbourhood is empty.
     """
-    result = np.full(len(queries), -1, dtype=np.intp)
     if len(queries) == 0 or len(candidates) == 0:
-        return result
-    tree = cKDTree(candidates)
-    dz_span = float(np.ptp(np.concatenate([queries[:, 2], candidates[:, 2]])))
-    bound = float(np.hypot(radius, dz_span)) * (1 + 1e-9)
-    pending = np.arange(len(queries))
-    k = min(_FIRST_K, len(candidates))
+        return np.full(len(queries), -1, dtype=np.intp)
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    candidates = np.ascontiguousarray(candidates, dtype=np.float64)
+    result: NDArray[np.intp] = _column_kernel(queries, candidates, float(radius)).astype(np.intp)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
+    """Nearest (3D) candidate within ``radius`` in xy of each query, -1 if none."""
+    x0 = candidates[:, 0].min()
+    y0 = candidates[:, 1].min()
+    # Quarter-radius cells, searched in square rings outwards from the query's cell:
+    # ring rho + 1 lies at least rho cells away in xy, so once that exceeds the best
+    # 3D distance found (or the radius) nothing farther can win.
+    cell, nx, ny = grid_shape(
+        x0, y0, candidates[:, 0].max(), candidates[:, 1].max(), radius / 4, candidates.shape[0]
+    )
+    start, items = bucket_points(candidates, x0, y0, cell, nx, ny)
     r2 = radius * radius
-    while len(pending):
-        dist, idx = tree.query(queries[pending], k=k, distance_upper_bound=bound)
-        if k == 1:
-            dist, idx = dist[:, None], idx[:, None]
-        valid = idx < len(candidates)
-        safe = np.where(valid, idx, 0)
-        dxy = candidates[safe, :2] - queries[pending][:, None, :2]
-        inside = valid & ((dxy**2).sum(axis=2) <= r2)
-        any_inside = inside.any(axis=1)
-        first = np.argmax(inside, axis=1)
-        rows = np.flatnonzero(any_inside)
-        result[pending[rows]] = idx[rows, first[rows]]
-        # Unresolved queries whose k-th neighbour is still within the bound may have
-        # a column neighbour further out: ask again with a bigger k.
-        more = ~any_inside & valid[:, -1]
-        if k >= len(candidates):
-            break
-        pending = pending[more]
-        k = min(2 * k, len(candidates))
+    result = np.full(queries.shape[0], -1, dtype=np.int64)
+    for q in range(queries.shape[0]):
+        qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        qi, qj = cell_of(qx, qy, x0, y0, cell, nx, ny)
+        # a query outside the grid: start from the clamped cell, count rings from there
+        ox = max(x0 - qx, qx - (x0 + nx * cell), 0.0)
+        oy = max(y0 - qy, qy - (y0 + ny * cell), 0.0)
+        if ox * ox + oy * oy > r2:
+            result[q] = -1
+            continue
+        best = np.inf
+        found = -1
+        rho = 0
+        while True:
+            for i in range(max(qi - rho, 0), min(qi + rho, nx - 1) + 1):
+                edge = i == qi - rho or i == qi + rho
+                step = 1 if edge else 2 * rho
+                for j in range(qj - rho, qj + rho + 1, max(step, 1)):
+                    if j < 0 or j >= ny:
+                        continue
+                    gx = max(x0 + i * cell - qx, qx - (x0 + (i + 1) * cell), 0.0)
+                    gy = max(y0 + j * cell - qy, qy - (y0 + (j + 1) * cell), 0.0)
+                    if gx * gx + gy * gy > min(r2, best):
+                        continue
+                    c = i * ny + j
+                    for e in range(start[c], start[c + 1]):
+                        p = items[e]
+                        dx = candidates[p, 0] - qx
+                        dy = candidates[p, 1] - qy
+                        dxy = dx * dx + dy * dy
+                        if dxy > r2:
+                            continue
+                        dz = candidates[p, 2] - qz
+                        d = dxy + dz * dz
+                        if d < best or (d == best and p < found):
+                            best = d
+                            found = p
+            gap = rho * cell
+            if gap * gap > min(r2, best) or (
+                qi - rho <= 0 and qj - rho <= 0 and qi + rho >= nx - 1 and qj + rho >= ny - 1
+            ):
+                break
+            rho += 1
+        result[q] = found
     return result
