@@ -12,17 +12,17 @@ STALLED = 1
 STEP_LIMIT = 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _on_segment(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> bool:
     return min(ax, bx) <= cx <= max(ax, bx) and min(ay, by) <= cy <= max(ay, by)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segments_touch(pts, a, b, c, d):  # type: ignore[no-untyped-def]
     """True when segment a-b and segment c-d share any point (indices into pts)."""
     ax, ay = pts[a, 0], pts[a, 1]
@@ -46,7 +46,7 @@ def _segments_touch(pts, a, b, c, d):  # type: ignore[no-untyped-def]
     return d4 == 0 and _on_segment(ax, ay, bx, by, dx, dy)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def]
     i0 = int((min(pts[a, 0], pts[b, 0]) - x0) / cell)
     i1 = int((max(pts[a, 0], pts[b, 0]) - x0) / cell)
@@ -55,7 +55,7 @@ def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def
     return max(i0, 0), min(i1, nx - 1), max(j0, 0), min(j1, ny - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edge_is_free(pts, p, q, grid, segments):  # type: ignore[no-untyped-def]
     """True when edge p-q touches no alive path segment (except at its own ends)."""
     x0, y0, cell, nx, ny, head, entry_next, entry_seg = grid
@@ -77,18 +77,119 @@ def _edge_is_free(pts, p, q, grid, segments):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True)
-def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True)
+def _angle(pts, cur, c, bx, by):  # type: ignore[no-untyped-def]
+    """Angle of the step cur -> c from the direction (bx, by), counter-clockwise, in [0, 2 pi)."""
+    vx = pts[c, 0] - pts[cur, 0]
+    vy = pts[c, 1] - pts[cur, 1]
+    angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
+    return angle + 2.0 * math.pi if angle < 0.0 else angle
+
+
+@njit(cache=True, nogil=True)
+def _gather(pts, cur, c, radius, bx, by, wide, count):  # type: ignore[no-untyped-def]
+    """Append c to ``wide`` (point, squared distance, angle) when within radius of cur."""
+    dx = pts[c, 0] - pts[cur, 0]
+    dy = pts[c, 1] - pts[cur, 1]
+    d2 = dx * dx + dy * dy
+    if d2 <= radius * radius:
+        wide[count, 0] = c
+        wide[count, 1] = d2
+        wide[count, 2] = _angle(pts, cur, c, bx, by)
+        count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive):  # type: ignore[no-untyped-def]
+    """The candidate of smallest angle whose edge from cur crosses no path segment, or -1.
+
+    ``idx[:count]``, ``ang[:count]`` are the candidates; both are reordered.
+    """
+    while count > 0:
+        best = 0
+        for j in range(1, count):
+            if ang[j] < ang[best]:
+                best = j
+        c = idx[best]
+        if _edge_is_free(pts, cur, c, grid, (seg_a, seg_b, alive)):
+            return c
+        count -= 1
+        idx[best] = idx[count]
+        ang[best] = ang[count]
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _first_free_row(pts, cur, wide, rows, ang, count, grid, seg_a, seg_b, alive):  # type: ignore[no-untyped-def]
+    """``_first_free`` over rows of ``wide``; a crossing row gets angle -1 (skipped later)."""
+    while count > 0:
+        best = 0
+        for j in range(1, count):
+            if ang[j] < ang[best]:
+                best = j
+        row = rows[best]
+        if _edge_is_free(pts, cur, int(wide[row, 0]), grid, (seg_a, seg_b, alive)):
+            return row
+        wide[row, 2] = -1.0  # the path does not change between tries: it crosses again
+        count -= 1
+        rows[best] = rows[count]
+        ang[best] = ang[count]
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, out_d2):  # type: ignore[no-untyped-def]
+    """The ``k`` points nearest ``cur`` within ``radius`` (<= cell), nearest first.
+
+    Fills ``out_idx[:count]`` (ties: lower index first) and returns ``count``.
+    """
+    count = 0
+    r2 = radius * radius
+    gi = int((pts[cur, 0] - x0) / cell)
+    gj = int((pts[cur, 1] - y0) / cell)
+    for ci in range(max(gi - 1, 0), min(gi + 1, nx - 1) + 1):
+        for cj in range(max(gj - 1, 0), min(gj + 1, ny - 1) + 1):
+            cell_id = ci * ny + cj
+            for e in range(start[cell_id], start[cell_id + 1]):
+                c = items[e]
+                if c == cur:
+                    continue
+                dx = pts[c, 0] - pts[cur, 0]
+                dy = pts[c, 1] - pts[cur, 1]
+                d2 = dx * dx + dy * dy
+                if d2 > r2:
+                    continue
+                if count == k and (
+                    d2 > out_d2[k - 1] or (d2 == out_d2[k - 1] and c > out_idx[k - 1])
+                ):
+                    continue
+                # insertion into the sorted buffer
+                pos = count if count < k else k - 1
+                while pos > 0 and (
+                    out_d2[pos - 1] > d2 or (out_d2[pos - 1] == d2 and out_idx[pos - 1] > c)
+                ):
+                    out_d2[pos] = out_d2[pos - 1]
+                    out_idx[pos] = out_idx[pos - 1]
+                    pos -= 1
+                out_d2[pos] = d2
+                out_idx[pos] = c
+                if count < k:
+                    count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
     Parameters
     ----------
     pts : (m, 2) float64, unique points
-    neighbors : (m, k_max) int64, each row's nearest other points by distance (-1 pads)
-    k_first : int, neighbours tried first (K)
+    k_first : int, neighbours tried first (K): the K nearest within ``max_step``
     max_step : float, longest step of the first try (r)
-    stop_distance : float, epsilon
-    cell : float, cell size of the segment grid
+    stop_distance : float, epsilon (< r)
+    cell : float, cell size of the point and segment grids, >= r
     min_turn : float, angles below this (sharp right hairpins) are tried last
 
     Returns
@@ -97,7 +198,6 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
     status : int, CLOSED, STALLED or STEP_LIMIT
     """
     m = pts.shape[0]
-    k_max = neighbors.shape[1]
     # Seed: minimum x (ties: maximum y, so tied points lie straight ahead).
     seed = 0
     for i in range(1, m):
@@ -122,6 +222,14 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
     for i in range(m):
         cell_points[fill[point_cell[i]]] = i
         fill[point_cell[i]] += 1
+    # Unused points per cell (a cell of used points is skipped by the wide search).
+    free_in_cell = np.diff(cell_start)
+    wide = np.empty((m + 1, 3), dtype=np.float64)  # point, squared distance, angle
+    # The K nearest within r of each point, found when the walk first stands on it.
+    k = max(min(k_first, m - 1), 1)
+    near_idx = np.empty((m, k), dtype=np.int64)
+    near_count = np.full(m, -1, dtype=np.int64)
+    near_d2 = np.empty(k, dtype=np.float64)
     cap = 4 * m + 16
     entry_next = np.empty(cap, dtype=np.int64)
     entry_seg = np.empty(cap, dtype=np.int64)
@@ -135,6 +243,7 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
     path[0] = seed
     length = 1
     used[seed] = True
+    free_in_cell[point_cell[seed]] -= 1
     left_seed = False
     # The walk may return to the seed only after reaching half the class's extent: an
     # outer boundary passes through the extreme points, at least that far away.
@@ -146,6 +255,22 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
     stop2 = stop_distance * stop_distance
     for _ in range(3 * m + 16):
         cur = path[length - 1]
+        if near_count[cur] < 0:
+            near_count[cur] = _nearest(
+                pts,
+                cur,
+                k,
+                max_step,
+                x0,
+                y0,
+                cell,
+                nx,
+                ny,
+                cell_start,
+                cell_points,
+                near_idx[cur],
+                near_d2,
+            )
         # e1 from the latest path point at least epsilon away: steps inside a clump of
         # near-coincident points would give a meaningless frame.
         ex, ey = 0.0, 0.0
@@ -160,79 +285,62 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
             ex, ey = 0.0, -1.0  # virtual previous point above the seed: first heading -y
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
-        chosen = -1
-        for attempt in range(5):
-            # First the K nearest within r, then all within 2 r, then hairpins; when none
-            # gives an admissible step the walk backs out of the dead end instead of
-            # jumping far (a long chord cuts the shape).
-            count = 0
-            if attempt == 0:
-                for j in range(min(k_first, k_max)):
-                    c = neighbors[cur, j]
-                    if c < 0:
-                        break
-                    dx = pts[c, 0] - pts[cur, 0]
-                    dy = pts[c, 1] - pts[cur, 1]
-                    if dx * dx + dy * dy > max_step * max_step:
-                        break
+        # First the K nearest within r; when none gives an admissible step, every
+        # point within 2 r, 4 r, 8 r, then 8 r with hairpins (K nearest may all lie on
+        # one side in a dense stretch); when none of those does either, the walk backs
+        # out of the dead end instead of jumping far (a long chord cuts the shape).
+        seed_ok = length >= 3 and left_seed
+        count = 0
+        for j in range(near_count[cur]):
+            c = near_idx[cur, j]
+            if (c == seed and seed_ok) or not used[c]:
+                angle = _angle(pts, cur, c, bx, by)
+                if min_turn <= angle <= 2.0 * math.pi - min_turn:
                     scratch_idx[count] = c
+                    scratch_ang[count] = angle
                     count += 1
-            else:
-                # Every point within 2 r, from the point grid (K nearest may all lie
-                # on one side in a dense stretch).
-                # 2 r, 4 r, 8 r, then 8 r with hairpins.
-                radius = max_step * 2.0 ** min(attempt, 3)
-                reach = radius * radius
-                span = math.ceil(radius / cell)
-                gi = int((pts[cur, 0] - x0) / cell)
-                gj = int((pts[cur, 1] - y0) / cell)
-                for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
-                    for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
-                        cell_id = ci * ny + cj
-                        for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
-                            c = cell_points[e]
-                            if c == cur:
-                                continue
-                            dx = pts[c, 0] - pts[cur, 0]
-                            dy = pts[c, 1] - pts[cur, 1]
-                            if dx * dx + dy * dy <= reach:
-                                scratch_idx[count] = c
-                                count += 1
-            for j in range(count):
-                c = scratch_idx[j]
-                vx = pts[c, 0] - pts[cur, 0]
-                vy = pts[c, 1] - pts[cur, 1]
-                angle = math.atan2(bx * vy - by * vx, bx * vx + by * vy)
-                if angle < 0.0:
-                    angle += 2.0 * math.pi
-                if attempt < 4 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
-                    # A hairpin walks back over ground already passed: allowed only in
-                    # the last try, after every other candidate within 2 r (the tip of
-                    # a thin spike or of an open arc needs one).
-                    angle = -1.0
-                scratch_ang[j] = angle
-            order = np.argsort(scratch_ang[:count])
-            for j in order:
-                if scratch_ang[j] < 0.0:
-                    continue
-                c = scratch_idx[j]
-                if c == seed:
-                    if length < 3 or not left_seed:
+        grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
+        chosen = _first_free(pts, cur, scratch_idx, scratch_ang, count, grid, seg_a, seg_b, alive)
+        if chosen < 0:
+            # The unused points within 8 r (and the seed), gathered once for all tries;
+            # cells whose points are all used are skipped.
+            widest = max_step * 8.0
+            span = math.ceil(widest / cell)
+            gi = int((pts[cur, 0] - x0) / cell)
+            gj = int((pts[cur, 1] - y0) / cell)
+            count = 0
+            for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
+                for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
+                    cell_id = ci * ny + cj
+                    if free_in_cell[cell_id] == 0:
                         continue
-                elif used[c]:
-                    continue
-                crossing = not _edge_is_free(
-                    pts,
-                    cur,
-                    c,
-                    (x0, y0, cell, nx, ny, head, entry_next, entry_seg),
-                    (seg_a, seg_b, alive),
+                    for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
+                        c = cell_points[e]
+                        if not used[c]:
+                            count = _gather(pts, cur, c, widest, bx, by, wide, count)
+            if seed_ok and seed != cur:
+                count = _gather(pts, cur, seed, widest, bx, by, wide, count)
+            for attempt in range(1, 5):
+                radius = max_step * 2.0 ** min(attempt, 3)
+                kept = 0
+                for j in range(count):
+                    angle = wide[j, 2]
+                    if wide[j, 1] > radius * radius or angle < 0.0:
+                        continue
+                    if attempt < 4 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
+                        # A hairpin walks back over ground already passed: allowed
+                        # only in the last try (the tip of a thin spike or of an
+                        # open arc needs one).
+                        continue
+                    scratch_idx[kept] = j
+                    scratch_ang[kept] = angle
+                    kept += 1
+                pick = _first_free_row(
+                    pts, cur, wide, scratch_idx, scratch_ang, kept, grid, seg_a, seg_b, alive
                 )
-                if not crossing:
-                    chosen = c
+                if pick >= 0:
+                    chosen = int(wide[pick, 0])
                     break
-            if chosen >= 0:
-                break
         if chosen < 0:
             if length <= 1:
                 status = STALLED
@@ -265,19 +373,36 @@ def trace(pts, neighbors, k_first, max_step, stop_distance, cell, min_turn):  # 
                 n_entries += 1
         path[length] = chosen
         length += 1
-        used[chosen] = True
+        if not used[chosen]:  # (the seed is used from the start)
+            used[chosen] = True
+            free_in_cell[point_cell[chosen]] -= 1
         # Absorb the points within epsilon of the new vertex: stepping between them
         # would zigzag inside a clump and wall the walk in with its own tiny edges.
-        for j in range(k_max):
-            c = neighbors[chosen, j]
-            if c < 0:
-                break
+        if near_count[chosen] < 0:
+            near_count[chosen] = _nearest(
+                pts,
+                chosen,
+                k,
+                max_step,
+                x0,
+                y0,
+                cell,
+                nx,
+                ny,
+                cell_start,
+                cell_points,
+                near_idx[chosen],
+                near_d2,
+            )
+        for j in range(near_count[chosen]):
+            c = near_idx[chosen, j]
             dxs = pts[c, 0] - pts[chosen, 0]
             dys = pts[c, 1] - pts[chosen, 1]
             if dxs * dxs + dys * dys > stop2:
                 break
-            if c != seed:
+            if c != seed and not used[c]:
                 used[c] = True
+                free_in_cell[point_cell[c]] -= 1
         dxs = pts[chosen, 0] - pts[seed, 0]
         dys = pts[chosen, 1] - pts[seed, 1]
         d2 = dxs * dxs + dys * dys

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from slicer_core import _trace_kernel
 from slicer_core.accuracy import distances_to_segments
@@ -81,16 +80,13 @@ def trace_contour(
     if m < 3:
         return TracedRing(points.copy(), False, f"class has {m} point(s), a ring needs 3")
     k_max = min(m - 1, max(neighbors * _GROWTH, neighbors + 1))
-    tree = cKDTree(points)
     extent = float(np.ptp(points, axis=0).max())
     cell = max(max_step, extent / 2048.0, 1e-12)
     k = int(min(neighbors, k_max))
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS):
-        _, idx = tree.query(points, k=k + 1)
-        table = np.where(idx[:, 1:] < m, idx[:, 1:], -1).astype(np.int64)
         path, status = _trace_kernel.trace(
-            points, table, k, float(max_step), float(stop_distance), cell, _MIN_TURN
+            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN
         )
         attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
