@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from slicer_core import _trace_kernel
 from slicer_core.accuracy import distances_to_segments
+from slicer_core.topology import ring_edges, signed_area
 
 _GROWTH = 4  # the widest walk looks at this many times K neighbours first
 _ATTEMPTS = 3  # walks per class, K doubling each time
@@ -107,7 +108,7 @@ def _judge(
         return TracedRing(ring, False, "the walk found no admissible next point")
     if status != _trace_kernel.CLOSED:
         return TracedRing(ring, False, "the walk did not return to its seed within the step limit")
-    if len(ring) < 3 or _signed_area(ring) == 0.0:
+    if len(ring) < 3 or signed_area(ring) == 0.0:
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
@@ -117,7 +118,7 @@ def _judge(
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
     outside = ~shapely.contains_xy(polygon, points[:, 0], points[:, 1])
     if outside.any():
-        starts, ends = ring, np.roll(ring, -1, axis=0)
+        starts, ends = ring_edges(ring)
         far = distances_to_segments(points[outside], starts, ends, exact=False) > max_step
         stray = int(far.sum())
         if stray > _STRAY_FRACTION * len(points):
@@ -125,8 +126,3 @@ def _judge(
                 ring, False, f"the ring left {stray} of {len(points)} class points outside"
             )
     return TracedRing(ring, True, None)
-
-
-def _signed_area(ring: NDArray[np.float64]) -> float:
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

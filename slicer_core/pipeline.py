@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,9 +21,12 @@ from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing, spacing_profile
-from slicer_core.topology import nest_rings, signed_area
+from slicer_core.topology import nest_rings, ring_edges, signed_area
 
 Progress = Callable[[int, int], None]
+
+# Layers are sliced on at most this many threads (see slice_layers).
+MAX_THREADS = 4
 
 # Projected points closer than about this many spacings count as repeated (Step 5).
 MERGE_SPACINGS = 0.25
@@ -149,19 +154,49 @@ def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> Slic
 
 
 def slice_layers(
-    plan: SlicePlan, first: int, stop: int, *, progress: Callable[[int], None] | None = None
+    plan: SlicePlan,
+    first: int,
+    stop: int,
+    *,
+    progress: Callable[[int], None] | None = None,
+    threads: int | None = None,
 ) -> list[Layer]:
-    """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one."""
-    layers = []
-    for index in range(first, stop):
-        begin, end = int(plan.starts[index]), int(plan.stops[index])
-        # np.asarray: the plan's arrays may be memory-mapped (a split job's saved plan).
-        slab = np.asarray(plan.cloud[begin:end])
-        local = None if plan.local is None else np.asarray(plan.local[begin:end])
-        layers.append(_slice_layer(index, float(plan.heights[index]), slab, local, plan.resolved))
-        if progress is not None:
-            progress(index)
+    """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one, in order.
+
+    Layers are independent and their heavy steps release the GIL, so they are sliced
+    on ``threads`` threads (default: the CPU count, at most ``MAX_THREADS``); the
+    result does not depend on the number. An exception from ``progress`` stops the
+    slice (layers not started are dropped) and propagates.
+    """
+    count = max(1, min(threads or os.cpu_count() or 1, MAX_THREADS, stop - first))
+    if count == 1:
+        layers = []
+        for index in range(first, stop):
+            layers.append(_plan_layer(plan, index))
+            if progress is not None:
+                progress(index)
+        return layers
+    with ThreadPoolExecutor(max_workers=count, thread_name_prefix="slicer-layer") as pool:
+        futures = [pool.submit(_plan_layer, plan, index) for index in range(first, stop)]
+        try:
+            layers = []
+            for index, future in zip(range(first, stop), futures, strict=True):
+                layers.append(future.result())
+                if progress is not None:
+                    progress(index)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
     return layers
+
+
+def _plan_layer(plan: SlicePlan, index: int) -> Layer:
+    begin, end = int(plan.starts[index]), int(plan.stops[index])
+    # np.asarray: the plan's arrays may be memory-mapped (a split job's saved plan).
+    slab = np.asarray(plan.cloud[begin:end])
+    local = None if plan.local is None else np.asarray(plan.local[begin:end])
+    return _slice_layer(index, float(plan.heights[index]), slab, local, plan.resolved)
 
 
 def assemble(parameters: ResolvedParameters, layers: Sequence[Layer]) -> SliceResult:
@@ -269,7 +304,7 @@ def _trace_class(
         return [(members, traced)]
     if traced.closed:
         ring = traced.points
-        d = distances_to_segments(projected[members], ring, np.roll(ring, -1, axis=0), exact=False)
+        d = distances_to_segments(projected[members], *ring_edges(ring))
         inside = shapely.contains_xy(
             shapely.Polygon(ring), projected[members, 0], projected[members, 1]
         )
@@ -336,13 +371,21 @@ def _projected_points(
         projected, has_edge = projected[keep], has_edge[keep]
         local = None if local is None else local[keep]
     merged, group = merge_groups(projected, MERGE_SPACINGS * params.point_spacing)
-    on_edge = np.zeros(len(merged), dtype=np.bool_)
-    np.logical_or.at(on_edge, group, has_edge)
+    on_edge = np.bincount(group, weights=has_edge, minlength=len(merged)) > 0
     if local is None:
         return merged, on_edge, None
-    spacing = np.zeros(len(merged))
-    np.maximum.at(spacing, group, local)
-    return merged, on_edge, spacing
+    return merged, on_edge, _group_max(group, local, len(merged))
+
+
+def _group_max(
+    group: NDArray[np.intp], values: NDArray[np.float64], groups: int
+) -> NDArray[np.float64]:
+    """The largest of ``values (k,)`` in each of ``groups`` groups, ``(groups,)``."""
+    order = np.lexsort((values, group))  # by group, then value: each group's last is its max
+    last = np.flatnonzero(np.diff(group[order], append=groups))
+    result = np.zeros(groups)
+    result[group[order][last]] = values[order][last]
+    return result
 
 
 def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:
@@ -352,7 +395,7 @@ def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: 
 
 def _median_depth(members: NDArray[np.float64], ring: NDArray[np.float64]) -> float:
     """Median distance from a class's points ``(m, 2)`` to its ring ``(L, 2)``."""
-    d = distances_to_segments(members, ring, np.roll(ring, -1, axis=0), exact=False)
+    d = distances_to_segments(members, *ring_edges(ring))
     return float(np.median(d))
 
 

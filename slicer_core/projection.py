@@ -116,14 +116,15 @@ def merge_groups(
     ordered = np.ascontiguousarray(points[order])
     group_sorted = _leader_groups(ordered, float(tolerance))
     counts = np.bincount(group_sorted)
-    merged = np.zeros((len(counts), 2))
-    np.add.at(merged, group_sorted, ordered)
+    merged = np.empty((len(counts), 2))
+    merged[:, 0] = np.bincount(group_sorted, weights=ordered[:, 0], minlength=len(counts))
+    merged[:, 1] = np.bincount(group_sorted, weights=ordered[:, 1], minlength=len(counts))
     group = np.empty(len(points), dtype=np.intp)
     group[order] = group_sorted
     return merged / counts[:, None], group
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _leader_groups(points, tolerance):  # type: ignore[no-untyped-def]
     """Group index of each point (sorted by x) under leader clustering."""
     n = points.shape[0]

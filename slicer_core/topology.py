@@ -15,7 +15,13 @@ def signed_area(ring: NDArray[np.float64]) -> float:
         return 0.0
     x = ring[:, 0] - ring[:, 0].mean()
     y = ring[:, 1] - ring[:, 1].mean()
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    inner = np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:])
+    return 0.5 * float(inner + x[-1] * y[0] - y[-1] * x[0])
+
+
+def ring_edges(ring: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Starts and ends ``(L, 2)`` of an implicitly closed ring's edges, the closing one last."""
+    return ring, np.concatenate((ring[1:], ring[:1]))
 
 
 def nest_rings(
