@@ -12,7 +12,7 @@ from slicer_core.auto import resolve_parameters
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import rotation_to_z
 from slicer_core.parameters import SliceParameters
-from slicer_core.pipeline import slice_point_cloud
+from slicer_core.pipeline import assemble, plan_slice, slice_layers, slice_point_cloud
 from slicer_core.result import SliceResult
 from slicer_core.spacing import point_spacing
 from slicer_core.topology import signed_area
@@ -150,6 +150,30 @@ def test_exception_in_progress_stops_the_slice_and_propagates(
     with pytest.raises(_Cancelled):
         slice_point_cloud(cylinder, SliceParameters(layers=LAYERS), progress=progress)
     assert calls == list(range(cancel_at + 1))
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_layers_do_not_depend_on_the_thread_count(cylinder: np.ndarray, threads: int) -> None:
+    plan = plan_slice(cylinder, SliceParameters(layers=7))
+    one = assemble(plan.resolved, slice_layers(plan, 0, plan.layers, threads=1))
+    many = assemble(plan.resolved, slice_layers(plan, 0, plan.layers, threads=threads))
+    assert one.metrics == many.metrics
+    for a, b in zip(one.layers, many.layers, strict=True):
+        assert [c.points.tolist() for c in a.contours] == [c.points.tolist() for c in b.contours]
+
+
+def test_exception_in_progress_stops_a_threaded_slice_in_order(cylinder: np.ndarray) -> None:
+    plan = plan_slice(cylinder, SliceParameters(layers=9))
+    seen: list[int] = []
+
+    def progress(index: int) -> None:
+        seen.append(index)
+        if index == 3:
+            raise _Cancelled
+
+    with pytest.raises(_Cancelled):
+        slice_layers(plan, 2, 9, progress=progress, threads=2)
+    assert seen == [2, 3]
 
 
 # -- results ------------------------------------------------------------------------------
