@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
-from typing import BinaryIO
+from typing import BinaryIO, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,27 +14,31 @@ from slicer_core.cloud import PointCloud
 from slicer_core.errors import PointCloudError
 from slicer_core.io._source import RawCloud, Source, open_source
 from slicer_core.io.detect import FORMATS, TEXT_FORMATS, detect_format
-from slicer_core.io.las import read_las
-from slicer_core.io.mesh import read_obj, read_off, read_stl
-from slicer_core.io.numpy_file import read_npy
-from slicer_core.io.pcd import read_pcd
-from slicer_core.io.ply import read_ply
-from slicer_core.io.text import read_text
 
 __all__ = ["FORMATS", "load_point_cloud"]
 
-_READERS: dict[str, Callable[[Source], RawCloud]] = {name: read_text for name in TEXT_FORMATS}
+# The reader of each format as (module of slicer_core.io, function): a module is imported
+# when a file of its format is first read, so that reading a PLY file never pays for
+# laspy or the other formats' parsers.
+_READERS: dict[str, tuple[str, str]] = {name: ("text", "read_text") for name in TEXT_FORMATS}
 _READERS |= {
-    "ply": read_ply,
-    "pcd": read_pcd,
-    "las": read_las,
-    "laz": read_las,
-    "obj": read_obj,
-    "off": read_off,
-    "stl": read_stl,
-    "npy": read_npy,
+    "ply": ("ply", "read_ply"),
+    "pcd": ("pcd", "read_pcd"),
+    "las": ("las", "read_las"),
+    "laz": ("las", "read_las"),
+    "obj": ("mesh", "read_obj"),
+    "off": ("mesh", "read_off"),
+    "stl": ("mesh", "read_stl"),
+    "npy": ("numpy_file", "read_npy"),
 }
 _CHUNK_ROWS = 1 << 20
+
+
+def _reader(format: str) -> Callable[[Source], RawCloud]:
+    """The function that reads ``format`` (one of `FORMATS`), its module imported now."""
+    module, function = _READERS[format]
+    reader = getattr(importlib.import_module(f"{__name__}.{module}"), function)
+    return cast(Callable[[Source], RawCloud], reader)
 
 
 def _finite_rows(points: NDArray[np.float64]) -> tuple[NDArray[np.bool_] | None, int, int]:
@@ -101,7 +106,7 @@ def load_point_cloud(
     # raise floating-point flags; such rows are dropped and counted, never warned about
     with open_source(source) as opened, np.errstate(all="ignore"):
         chosen = _choose_format(opened, format)
-        raw = _READERS[chosen](opened)
+        raw = _reader(chosen)(opened)
         name = opened.name
         keep, nan, inf = _finite_rows(raw.points)
     points, dropped = raw.points, dict(raw.dropped)

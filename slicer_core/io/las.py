@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import struct
 
-import laspy
 import numpy as np
 
 from slicer_core.io._source import RawCloud, Source
@@ -63,6 +62,8 @@ def read_las(source: Source) -> RawCloud:
     if source.data[:4] != b"LASF":
         raise source.error("the file does not start with the LAS signature 'LASF'")
     _check_header(source)
+    import laspy  # here, not at the top: ~90 ms (it imports requests), for LAS files only
+
     try:
         las = laspy.read(io.BytesIO(source.data))
         declared = int(las.header.point_count)
