@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     OSError
         A file that cannot be read or written (one line, exit 1).
     """
-    from slicer_core.export import cli_text, result_to_json, source_of, svg_sheet
+    from slicer_core.export import result_to_json, source_of
     from slicer_core.io import load_point_cloud
     from slicer_core.pipeline import slice_point_cloud
 
@@ -105,8 +105,12 @@ def run(args: argparse.Namespace) -> int:
     seconds = {"read": read_seconds, "slice": slice_seconds}
     texts = {args.output: result_to_json(result, source=source_of(cloud), seconds=seconds)}
     if args.svg is not None:
+        from slicer_core.export import svg_sheet  # the SVG and CLI writers only when asked
+
         texts[args.svg] = svg_sheet(result)
     if args.cli is not None:
+        from slicer_core.export import cli_text
+
         texts[args.cli] = cli_text(result)
     for path, text in texts.items():
         write_atomically(path, text)
