@@ -8,9 +8,7 @@ from typing import Any
 
 from slicer_core.cloud import PointCloud
 from slicer_core.errors import PointCloudError
-from slicer_core.io import load_point_cloud
 from slicer_core.io.detect import FORMATS
-from slicer_core.spacing import point_spacing
 
 
 def add_parser(sub: Any) -> None:
@@ -38,6 +36,8 @@ def describe(cloud: PointCloud) -> dict[str, Any]:
 
     ``spacing`` is None when the cloud has fewer than two distinct points.
     """
+    from slicer_core.spacing import point_spacing  # scipy: not for every slicer command
+
     try:
         spacing: float | None = point_spacing(cloud.points)
     except PointCloudError:
@@ -80,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
     Unreadable input raises `PointCloudError` or `OSError`, which the CLI turns into
     exit code 1 with a one-line message.
     """
+    from slicer_core.io import load_point_cloud
+
     cloud = load_point_cloud(args.file, format=args.format)
     facts = describe(cloud)
     print(json.dumps(facts) if args.json else _text(facts))
