@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from slicer_core import _trace_kernel
 from slicer_core.accuracy import distances_to_segments
-from slicer_core.topology import ring_edges, signed_area
+from slicer_core.topology import points_in_ring, ring_edges, signed_area
 
 _GROWTH = 4  # the widest walk looks at this many times K neighbours first
 _ATTEMPTS = 3  # walks per class, K doubling each time
@@ -112,13 +112,13 @@ def _judge(
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
-    polygon = shapely.Polygon(ring)
-    width = 2.0 * polygon.area / polygon.length
+    starts, ends = ring_edges(ring)
+    perimeter = float(np.hypot(*(ends - starts).T).sum())
+    width = 2.0 * abs(signed_area(ring)) / perimeter
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
-    outside = ~shapely.contains_xy(polygon, points[:, 0], points[:, 1])
+    outside = ~points_in_ring(points, ring)
     if outside.any():
-        starts, ends = ring_edges(ring)
         far = distances_to_segments(points[outside], starts, ends, exact=False) > max_step
         stray = int(far.sum())
         if stray > _STRAY_FRACTION * len(points):

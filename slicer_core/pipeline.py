@@ -8,7 +8,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 from numpy.typing import NDArray
 
 from slicer_core.accuracy import contour_segments, distances_to_segments
@@ -21,7 +20,7 @@ from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing, spacing_profile
-from slicer_core.topology import nest_rings, ring_edges, signed_area
+from slicer_core.topology import nest_rings, points_in_ring, ring_edges, signed_area
 
 Progress = Callable[[int, int], None]
 
@@ -305,9 +304,7 @@ def _trace_class(
     if traced.closed:
         ring = traced.points
         d = distances_to_segments(projected[members], *ring_edges(ring))
-        inside = shapely.contains_xy(
-            shapely.Polygon(ring), projected[members, 0], projected[members, 1]
-        )
+        inside = points_in_ring(projected[members], ring)
         inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
         if len(inner) <= INNER_WALL_SHARE * len(members):
             return [(members, traced)]

@@ -8,6 +8,8 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from slicer_core import _inside_kernel
+
 
 def signed_area(ring: NDArray[np.float64]) -> float:
     """Shoelace area of an implicitly closed ring, ``(L, 2)``: positive when counter-clockwise."""
@@ -17,6 +19,17 @@ def signed_area(ring: NDArray[np.float64]) -> float:
     y = ring[:, 1] - ring[:, 1].mean()
     inner = np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:])
     return 0.5 * float(inner + x[-1] * y[0] - y[-1] * x[0])
+
+
+def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """True where a point ``(n, 2)`` lies inside the implicitly closed ring ``(L, 2)``.
+
+    Points on the ring may come out either way.
+    """
+    inside: NDArray[np.bool_] = _inside_kernel.points_inside(
+        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(ring, dtype=np.float64)
+    )
+    return inside
 
 
 def ring_edges(ring: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

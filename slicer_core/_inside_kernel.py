@@ -1,0 +1,68 @@
+"""Point-in-ring tests for many points at once (crossing number over y bands), in numba."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def points_inside(points, ring):  # type: ignore[no-untyped-def]
+    """True where a point lies strictly inside the implicitly closed ring.
+
+    Even-odd crossing number of a ray towards +x; the ring's edges are bucketed in
+    horizontal bands so that each point tests only the edges of its band. Points on
+    the ring may come out either way (callers measure their distance, which is 0).
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+    ring : (L, 2) float64, L >= 3, the first vertex not repeated
+
+    Returns
+    -------
+    (n,) bool
+    """
+    n = points.shape[0]
+    size = ring.shape[0]
+    inside = np.zeros(n, dtype=np.bool_)
+    y0 = ring[:, 1].min()
+    y1 = ring[:, 1].max()
+    if size < 3 or y1 <= y0:
+        return inside
+    bands = max(1, size // 2)
+    height = (y1 - y0) / bands
+    count = np.zeros(bands + 1, dtype=np.int64)
+    for e in range(size):
+        lo = min(ring[e, 1], ring[(e + 1) % size, 1])
+        hi = max(ring[e, 1], ring[(e + 1) % size, 1])
+        first = min(int((lo - y0) / height), bands - 1)
+        last = min(int((hi - y0) / height), bands - 1)
+        for b in range(first, last + 1):
+            count[b + 1] += 1
+    for b in range(bands):
+        count[b + 1] += count[b]
+    fill = count[:-1].copy()
+    edges = np.empty(count[-1], dtype=np.int64)
+    for e in range(size):
+        lo = min(ring[e, 1], ring[(e + 1) % size, 1])
+        hi = max(ring[e, 1], ring[(e + 1) % size, 1])
+        first = min(int((lo - y0) / height), bands - 1)
+        last = min(int((hi - y0) / height), bands - 1)
+        for b in range(first, last + 1):
+            edges[fill[b]] = e
+            fill[b] += 1
+    for p in range(n):
+        px, py = points[p, 0], points[p, 1]
+        if py < y0 or py > y1:
+            continue
+        b = min(int((py - y0) / height), bands - 1)
+        odd = False
+        for k in range(count[b], count[b + 1]):
+            e = edges[k]
+            ax, ay = ring[e, 0], ring[e, 1]
+            bx, by = ring[(e + 1) % size, 0], ring[(e + 1) % size, 1]
+            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+                odd = not odd
+        inside[p] = odd
+    return inside
