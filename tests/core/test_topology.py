@@ -1,4 +1,4 @@
-"""Ring nesting and orientation: signed_area and nest_rings."""
+"""Ring nesting and orientation: signed_area, nest_rings, points_in_ring."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
-from slicer_core.topology import nest_rings, signed_area
+from slicer_core.topology import nest_rings, points_in_ring, signed_area
 
 
 def _square(
@@ -171,3 +171,25 @@ def test_random_nested_circles() -> None:
     depth = len(radii) - 1 - order
     assert holes == [bool(d % 2) for d in depth]
     assert [_is_ccw(r) for r in oriented] == [not h for h in holes]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_points_in_ring_match_shapely_off_the_ring(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        size = int(rng.integers(3, 300))
+        angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, size))
+        radius = rng.uniform(0.2, 1.0, size)  # star-shaped, so simple; concave in places
+        scale, offset = rng.uniform(1e-3, 1e3), rng.uniform(-1e4, 1e4, 2)
+        ring = np.c_[radius * np.cos(angles), radius * np.sin(angles)] * scale + offset
+        if rng.random() < 0.5:
+            ring = ring[::-1].copy()  # either orientation
+        points = offset + rng.normal(size=(500, 2)) * scale
+        expected = shapely.contains_xy(shapely.Polygon(ring), points[:, 0], points[:, 1])
+        np.testing.assert_array_equal(points_in_ring(points, ring), expected)
+
+
+def test_points_in_ring_of_a_square_with_a_notch() -> None:
+    ring = np.array([[0, 0], [4, 0], [4, 4], [2, 4], [2, 1], [1, 1], [1, 4], [0, 4]], float)
+    points = np.array([[0.5, 2.0], [1.5, 2.0], [3.0, 3.0], [5.0, 1.0], [1.5, 0.5], [2.0, -1]])
+    assert points_in_ring(points, ring).tolist() == [True, False, True, False, True, False]
