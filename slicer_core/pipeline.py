@@ -17,7 +17,7 @@ from slicer_core.contour import TracedRing, trace_contour
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
-from slicer_core.projection import merge_groups, project_points
+from slicer_core.projection import group_max, merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing, spacing_profile
 from slicer_core.topology import nest_rings, points_in_ring, ring_edges, signed_area
@@ -371,18 +371,7 @@ def _projected_points(
     on_edge = np.bincount(group, weights=has_edge, minlength=len(merged)) > 0
     if local is None:
         return merged, on_edge, None
-    return merged, on_edge, _group_max(group, local, len(merged))
-
-
-def _group_max(
-    group: NDArray[np.intp], values: NDArray[np.float64], groups: int
-) -> NDArray[np.float64]:
-    """The largest of ``values (k,)`` in each of ``groups`` groups, ``(groups,)``."""
-    order = np.lexsort((values, group))  # by group, then value: each group's last is its max
-    last = np.flatnonzero(np.diff(group[order], append=groups))
-    result = np.zeros(groups)
-    result[group[order][last]] = values[order][last]
-    return result
+    return merged, on_edge, group_max(group, local, len(merged))
 
 
 def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:

@@ -124,6 +124,32 @@ def merge_groups(
     return merged / counts[:, None], group
 
 
+def group_max(
+    group: NDArray[np.intp], values: NDArray[np.float64], groups: int
+) -> NDArray[np.float64]:
+    """The largest of ``values (k,)`` in each of ``groups`` groups (``merge_groups``'s).
+
+    Returns
+    -------
+    (groups,) float64
+        0 for a group without members.
+    """
+    result: NDArray[np.float64] = _group_max(
+        np.ascontiguousarray(group, dtype=np.int64),
+        np.ascontiguousarray(values, dtype=np.float64),
+        groups,
+    )
+    return result
+
+
+@njit(cache=True, nogil=True)
+def _group_max(group, values, groups):  # type: ignore[no-untyped-def]
+    result = np.zeros(groups)
+    for i in range(group.shape[0]):
+        result[group[i]] = max(result[group[i]], values[i])
+    return result
+
+
 @njit(cache=True, nogil=True)
 def _leader_groups(points, tolerance):  # type: ignore[no-untyped-def]
     """Group index of each point (sorted by x) under leader clustering."""

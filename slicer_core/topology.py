@@ -8,17 +8,12 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from slicer_core import _inside_kernel
+from slicer_core import _ring_kernel
 
 
 def signed_area(ring: NDArray[np.float64]) -> float:
     """Shoelace area of an implicitly closed ring, ``(L, 2)``: positive when counter-clockwise."""
-    if len(ring) < 3:
-        return 0.0
-    x = ring[:, 0] - ring[:, 0].mean()
-    y = ring[:, 1] - ring[:, 1].mean()
-    inner = np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:])
-    return 0.5 * float(inner + x[-1] * y[0] - y[-1] * x[0])
+    return float(_ring_kernel.ring_area(np.ascontiguousarray(ring, dtype=np.float64)))
 
 
 def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -26,7 +21,7 @@ def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> ND
 
     Points on the ring may come out either way.
     """
-    inside: NDArray[np.bool_] = _inside_kernel.points_inside(
+    inside: NDArray[np.bool_] = _ring_kernel.points_inside(
         np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(ring, dtype=np.float64)
     )
     return inside

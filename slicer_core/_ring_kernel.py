@@ -1,4 +1,4 @@
-"""Point-in-ring tests for many points at once (crossing number over y bands), in numba."""
+"""Ring kernels in numba: signed area, and point-in-ring for many points (crossing number)."""
 
 from __future__ import annotations
 
@@ -66,3 +66,23 @@ def points_inside(points, ring):  # type: ignore[no-untyped-def]
                 odd = not odd
         inside[p] = odd
     return inside
+
+
+@njit(cache=True, nogil=True)
+def ring_area(ring):  # type: ignore[no-untyped-def]
+    """Shoelace area of an implicitly closed ring ``(L, 2)``, about its mean (for accuracy)."""
+    size = ring.shape[0]
+    if size < 3:
+        return 0.0
+    mx = 0.0
+    my = 0.0
+    for i in range(size):
+        mx += ring[i, 0]
+        my += ring[i, 1]
+    mx /= size
+    my /= size
+    total = 0.0
+    for i in range(size):
+        j = i + 1 if i + 1 < size else 0
+        total += (ring[i, 0] - mx) * (ring[j, 1] - my) - (ring[i, 1] - my) * (ring[j, 0] - mx)
+    return 0.5 * total
