@@ -61,19 +61,34 @@ def project_points(
         raise ParameterError(f"unknown projection method {method!r}")
     if len(points) == 0 or method == "vertical":
         return np.ascontiguousarray(points[:, :2]), points[:, 2] == height
-    dz = points[:, 2] - height
-    upper = np.flatnonzero(dz > 0)
-    lower = np.flatnonzero(dz < 0)
+    projected, has_edge = _compound_kernel(
+        np.ascontiguousarray(points, dtype=np.float64), float(height), float(column_radius)
+    )
+    return projected, has_edge
+
+
+@njit(cache=True, nogil=True)
+def _compound_kernel(points, height, radius):  # type: ignore[no-untyped-def]
+    """Each point's virtual-edge intersection with the plane, or its own xy (see above)."""
     projected = points[:, :2].copy()
-    has_edge = dz == 0
-    for side, other in ((upper, lower), (lower, upper)):
-        partner = _nearest_column_neighbour(points[side], points[other], column_radius)
-        found = partner >= 0
-        p = points[side[found]]
-        q = points[other[partner[found]]]
-        t = (height - p[:, 2]) / (q[:, 2] - p[:, 2])
-        projected[side[found]] = p[:, :2] + t[:, None] * (q[:, :2] - p[:, :2])
-        has_edge[side[found]] = True
+    has_edge = points[:, 2] == height
+    upper = np.flatnonzero(points[:, 2] > height)
+    lower = np.flatnonzero(points[:, 2] < height)
+    if len(upper) == 0 or len(lower) == 0:
+        return projected, has_edge
+    above = points[upper]
+    below = points[lower]
+    for side, this, other in ((upper, above, below), (lower, below, above)):
+        partner = _column_kernel(this, other, radius)
+        for i in range(len(side)):
+            if partner[i] < 0:
+                continue
+            p = this[i]
+            q = other[partner[i]]
+            t = (height - p[2]) / (q[2] - p[2])
+            projected[side[i], 0] = p[0] + t * (q[0] - p[0])
+            projected[side[i], 1] = p[1] + t * (q[1] - p[1])
+            has_edge[side[i]] = True
     return projected, has_edge
 
 
