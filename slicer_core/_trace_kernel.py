@@ -180,7 +180,7 @@ def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, o
 
 
 @njit(cache=True, nogil=True)
-def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignore[no-untyped-def]
+def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
     Parameters
@@ -191,6 +191,10 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignor
     stop_distance : float, epsilon (< r)
     cell : float, cell size of the point and segment grids, >= r
     min_turn : float, angles below this (sharp right hairpins) are tried last
+    start : int, -1 for the outer boundary (seed: minimum x, first heading -y); else
+        the seed of a walk around a hole east of it (first heading +y, hole on the right)
+    far : float, how far the walk must get from its seed before it may close; -1 for
+        0.49 times the class's extent (an outer boundary reaches the extreme points)
 
     Returns
     -------
@@ -203,6 +207,10 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignor
     for i in range(1, m):
         if pts[i, 0] < pts[seed, 0] or (pts[i, 0] == pts[seed, 0] and pts[i, 1] > pts[seed, 1]):
             seed = i
+    heading = -1.0
+    if start >= 0:
+        seed = start
+        heading = 1.0
     x0 = pts[:, 0].min()
     y0 = pts[:, 1].min()
     nx = int((pts[:, 0].max() - x0) / cell) + 1
@@ -247,7 +255,8 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignor
     left_seed = False
     # The walk may return to the seed only after reaching half the class's extent: an
     # outer boundary passes through the extreme points, at least that far away.
-    far = 0.49 * max(pts[:, 0].max() - x0, pts[:, 1].max() - y0)
+    if far < 0.0:
+        far = 0.49 * max(pts[:, 0].max() - x0, pts[:, 1].max() - y0)
     far2 = max(far * far, 4.0 * stop_distance * stop_distance)
     scratch_idx = np.empty(m, dtype=np.int64)
     scratch_ang = np.empty(m, dtype=np.float64)
@@ -282,7 +291,7 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn):  # type: ignor
                 break
             back -= 1
         if back < 0:
-            ex, ey = 0.0, -1.0  # virtual previous point above the seed: first heading -y
+            ex, ey = 0.0, heading  # a virtual previous point: first heading -y (or +y)
         norm = math.sqrt(ex * ex + ey * ey)
         bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
         # First the K nearest within r; when none gives an admissible step, every

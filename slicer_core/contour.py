@@ -87,13 +87,70 @@ def trace_contour(
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS):
         path, status = _trace_kernel.trace(
-            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN
+            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, -1, -1.0
         )
         attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
             return attempt
         k = min(k_max, 2 * k)  # a wrong ring or a stall: look wider and walk again
     return attempt
+
+
+def trace_hole(
+    points: NDArray[np.float64],
+    seed: int,
+    *,
+    neighbors: int,
+    max_step: float,
+    stop_distance: float,
+    far: float,
+) -> TracedRing:
+    """Trace the boundary of an empty region (a hole) inside a class, from its west side.
+
+    The walk of :func:`trace_contour` mirrored: it starts at ``seed``, a class point
+    with the hole to its east, heading ``+y``, so the hole stays on its right, the side
+    an outer walk keeps outside; the minimum-angle rule then hugs the hole's edge and
+    the walk goes round it clockwise. Accepted only as a simple ring with (almost) no
+    class point deeper inside than ``max_step``.
+
+    Parameters
+    ----------
+    points : (m, 2) float64
+        The class's points.
+    seed : int
+        Index of the first point.
+    neighbors, max_step, stop_distance
+        As for :func:`trace_contour`.
+    far : float
+        The walk may close only after getting this far from the seed (about half the
+        hole's extent).
+
+    Returns
+    -------
+    TracedRing
+        Walked clockwise when closed.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    m = len(points)
+    if m < 3:
+        return TracedRing(points.copy(), False, f"class has {m} point(s), a ring needs 3")
+    extent = float(np.ptp(points, axis=0).max())
+    cell = max(max_step, extent / 2048.0, 1e-12)
+    k = int(min(neighbors, m - 1))
+    path, status = _trace_kernel.trace(
+        points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, int(seed), float(far)
+    )
+    ring = points[path]
+    if status != _trace_kernel.CLOSED or len(ring) < 3 or signed_area(ring) == 0.0:
+        return TracedRing(ring, False, "the walk around the hole did not close")
+    if not shapely.LinearRing(ring).is_simple:
+        return TracedRing(ring, False, "the walk around the hole closed into a non-simple ring")
+    inside = points_in_ring(points, ring)
+    if inside.any():
+        deep = distances_to_segments(points[inside], *ring_edges(ring)) > max_step
+        if int(deep.sum()) > _STRAY_FRACTION * m:
+            return TracedRing(ring, False, "the ring around the hole encloses class points")
+    return TracedRing(ring, True, None)
 
 
 def _judge(

@@ -8,12 +8,13 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from slicer_core.accuracy import contour_segments, distances_to_segments
 from slicer_core.auto import cluster_radius, resolve_parameters
 from slicer_core.classify import classify_points
-from slicer_core.contour import TracedRing, trace_contour
+from slicer_core.contour import TracedRing, trace_contour, trace_hole
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
@@ -45,6 +46,9 @@ INNER_WALL_SHARE = 0.1
 INNER_WALL_HOLD = 0.5
 INNER_WALL_EDGE_SHARE = 0.5  # ... and crosses the plane (virtual edges), unlike a floor
 INNER_WALL_AREA = 0.05  # ... and encloses this share of the outer ring's area
+# The walk around a hole looks at this many times K neighbours (the inner wall's points
+# bunch, and its K nearest may all lie behind the walk).
+HOLE_NEIGHBORS = 4
 # A closed ring thinner on average than this (in spacings) is a sliver, not a section.
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
@@ -317,12 +321,88 @@ def _trace_class(
             and abs(signed_area(ring.points)) >= INNER_WALL_AREA * abs(signed_area(traced.points))
             and _median_depth(projected[part], ring.points) <= params.point_spacing
         ]
+        if not walls:
+            hole = _hole_wall(projected, members, traced.points, d, on_edge, inner, params)
+            walls = [] if hole is None else [hole]
         # Only a coherent inner wall counts: scattered bits inside are left as they were.
         return [(members, traced), *walls] if walls else [(members, traced)]
     smaller = radii.copy()
     smaller[members] *= SPLIT_FACTOR
     parts = _trace_subclasses(projected, members, smaller, on_edge, params, depth)
     return parts if len(parts) > 1 else [(members, traced)]
+
+
+def _hole_wall(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    ring: NDArray[np.float64],
+    depth: NDArray[np.float64],
+    on_edge: NDArray[np.bool_],
+    inner: NDArray[np.intp],
+    params: ResolvedParameters,
+) -> tuple[NDArray[np.intp], TracedRing] | None:
+    """An inner wall too close to the outer one to be a class of its own, as a hole.
+
+    Walls a few spacings apart share one class, and the outer ring dips onto the inner
+    wall where the outer one has a gap, which breaks the inner points into arcs. So
+    the class (without the outer ring's vertices) is walked once more, around the
+    empty middle, from its westmost inner point (see ``trace_hole``). The ring counts
+    if it lies inside the outer ring, on average a few spacings from it (a second
+    wall, not the first one seen from inside), encloses a share of its area, and its
+    points (the class points nearer to it than to the outer ring) cross the plane.
+
+    Parameters
+    ----------
+    projected : (k, 2) float64
+    members : (m,) intp, the class
+    ring : (L, 2) float64, the class's outer ring
+    depth : (m,) float64, each member's distance to ``ring``
+    on_edge : (k,) bool
+    inner : (j,) intp, the members inside ``ring``, deeper than a wall's thickness
+    params : ResolvedParameters
+    """
+    points = projected[members]
+    on_ring = np.isin(_rows(points), _rows(ring))
+    keep = np.flatnonzero(~on_ring)
+    # The seed: the first point met going west from the inner points' centre (the
+    # middle of the hole when the inner points line it), within a band of r.
+    cx, cy = projected[inner].mean(axis=0)
+    rest = points[keep]
+    west = np.flatnonzero(
+        (rest[:, 0] < cx) & (np.abs(rest[:, 1] - cy) <= params.cluster_distance / 2)
+    )
+    if len(keep) < 3 or len(west) == 0:
+        return None
+    seed = west[np.argmax(rest[west, 0])]
+    far = 0.49 * float(np.ptp(projected[inner], axis=0).max())
+    hole = trace_hole(
+        rest,
+        int(seed),
+        neighbors=params.neighbors * HOLE_NEIGHBORS,
+        max_step=params.cluster_distance,
+        stop_distance=params.stop_distance,
+        far=far,
+    )
+    if not hole.closed:
+        return None
+    spacing = params.point_spacing
+    gap = distances_to_segments(hole.points, *ring_edges(ring))
+    if float(np.median(gap)) < INNER_WALL_SPACINGS * spacing:
+        return None  # the same wall seen from inside
+    if abs(signed_area(hole.points)) < INNER_WALL_AREA * abs(signed_area(ring)):
+        return None
+    if not shapely.Polygon(ring).contains(shapely.Polygon(hole.points)):
+        return None
+    nearer = members[distances_to_segments(points, *ring_edges(hole.points)) < depth]
+    if len(nearer) == 0 or on_edge[nearer].mean() < INNER_WALL_EDGE_SHARE:
+        return None
+    return nearer, hole
+
+
+def _rows(points: NDArray[np.float64]) -> NDArray[np.void]:
+    """Each row of ``(n, 2)`` float64 as one opaque value (for exact row matching)."""
+    contiguous = np.ascontiguousarray(points, dtype=np.float64)
+    return contiguous.view(np.dtype((np.void, 16))).ravel()
 
 
 def _trace_subclasses(

@@ -21,28 +21,13 @@ CASES = {
     **shapes.SHAPES,
     # Issue 3 item 7: automatic parameters on purpose-built clouds.
     "tube-density-10x": shapes.varying_density_tube,
-    # Walls 7 spacings apart: measured to stay two rings in every layer.
+    # Walls 7, 5 and 3 spacings apart, two rings a layer: at 7 the walls are classes of
+    # their own; closer, they share a class and the inner one is found as a hole (at 2
+    # spacings, measured: 6 of 14 layers only).
     "thin-pipe": functools.partial(shapes.thin_pipe, walls=7.0),
+    "thin-pipe-5": functools.partial(shapes.thin_pipe, walls=5.0),
+    "thin-pipe-3": functools.partial(shapes.thin_pipe, walls=3.0),
 }
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known limit: walls 3 spacings apart merge into one class (virtual-edge points "
-        "leave gaps of 5-8 spacings along a curve, so r must exceed the wall gap); the "
-        "inner wall is recovered from 5 spacings in most layers and from 7 in all"
-    ),
-)
-def test_walls_three_spacings_apart_stay_apart() -> None:
-    shape = shapes.thin_pipe(walls=3.0)
-    result = slice_point_cloud(shape.points, SliceParameters(layers=LAYERS))
-    for layer in result.layers:
-        section = shape.section(layer.z)
-        if section is None:
-            continue
-        holes = sum(c.hole for c in layer.contours if c.closed)
-        assert holes == section.holes, f"z={layer.z:.3f}: {holes} holes"
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
