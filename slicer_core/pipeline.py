@@ -49,6 +49,10 @@ INNER_WALL_AREA = 0.05  # ... and encloses this share of the outer ring's area
 # The walk around a hole looks at this many times K neighbours (the inner wall's points
 # bunch, and its K nearest may all lie behind the walk).
 HOLE_NEIGHBORS = 4
+# ... and its ring counts if the points lining it are at least this dense (per length)
+# relative to the outer ring's (measured: 0.84 to 1.09 on thin pipes, 0.40 for a ring
+# strung between stray points inside a hoof of the noisy horse).
+HOLE_DENSITY = 0.6
 # A closed ring thinner on average than this (in spacings) is a sliver, not a section.
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
@@ -349,7 +353,8 @@ def _hole_wall(
     empty middle, from its westmost inner point (see ``trace_hole``). The ring counts
     if it lies inside the outer ring, on average a few spacings from it (a second
     wall, not the first one seen from inside), encloses a share of its area, and its
-    points (the class points nearer to it than to the outer ring) cross the plane.
+    points (the class points nearer to it than to the outer ring) cross the plane and
+    line it about as densely as the outer ring's points line that one.
 
     Parameters
     ----------
@@ -396,7 +401,17 @@ def _hole_wall(
     nearer = members[distances_to_segments(points, *ring_edges(hole.points)) < depth]
     if len(nearer) == 0 or on_edge[nearer].mean() < INNER_WALL_EDGE_SHARE:
         return None
+    # A wall is sampled about as densely as the one around it; a ring strung between
+    # stray points inside a sparse section is not.
+    density = len(nearer) / _perimeter(hole.points)
+    if density < HOLE_DENSITY * (len(members) - len(nearer)) / _perimeter(ring):
+        return None
     return nearer, hole
+
+
+def _perimeter(ring: NDArray[np.float64]) -> float:
+    starts, ends = ring_edges(ring)
+    return float(np.hypot(*(ends - starts).T).sum())
 
 
 def _rows(points: NDArray[np.float64]) -> NDArray[np.void]:
