@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
+from slicer_core._knn_kernel import knn_distances
 from slicer_core.errors import PointCloudError
 
 DEFAULT_SAMPLE = 200_000
@@ -34,22 +34,21 @@ def point_spacing(
     Raises
     ------
     PointCloudError
-        With fewer than two distinct points.
+        With fewer than two distinct points, or points that are not a finite (n, d)
+        array with ``d`` in 1..3.
     """
-    points = np.asarray(points, dtype=np.float64)
+    points = _cloud(points)
     unique = np.unique(points, axis=0) if len(points) <= 2 * sample else points
     if len(unique) < 2:
         raise PointCloudError("the point spacing needs at least two distinct points")
-    tree = cKDTree(unique)
+    queries = None
     if len(unique) > sample:
         rng = np.random.default_rng(seed)
-        queries = unique[rng.choice(len(unique), size=sample, replace=False)]
-    else:
-        queries = unique
-    # k=3: the nearest hit is the point itself; a second copy of a duplicate (only
-    # possible for big un-deduplicated clouds) is skipped by taking the first d > 0.
-    distances, _ = tree.query(queries, k=3)
-    positive = np.where(distances[:, 1] > 0, distances[:, 1], distances[:, 2])
+        queries = rng.choice(len(unique), size=sample, replace=False)
+    # The 2 nearest other points: a second copy of a duplicate (only possible for big
+    # un-deduplicated clouds) is skipped by taking the first d > 0.
+    distances = knn_distances(unique, 2, queries)
+    positive = np.where(distances[:, 0] > 0, distances[:, 0], distances[:, 1])
     positive = positive[np.isfinite(positive) & (positive > 0)]
     if len(positive) == 0:
         raise PointCloudError("the point spacing needs at least two distinct points")
@@ -85,14 +84,15 @@ def spacing_profile(
     Raises
     ------
     PointCloudError
-        With fewer than two distinct points.
+        With fewer than two distinct points, or points that are not a finite (n, d)
+        array with ``d`` in 1..3.
     """
-    points = np.asarray(points, dtype=np.float64)
+    points = _cloud(points)
     k = min(neighbors, len(points) - 1)
     if k < 1:
         raise PointCloudError("the point spacing needs at least two distinct points")
-    distances, _ = cKDTree(points).query(points, k=k + 1, workers=-1)
-    distances = distances[:, 1:]
+    # (n, k): the distances to the k nearest other points, nearest first
+    distances = knn_distances(points, k)
     # The nearest distinct neighbour: skip exact duplicates (distance 0).
     first = np.argmax(distances > 0, axis=1)
     nearest = distances[np.arange(len(points)), first]
@@ -104,3 +104,16 @@ def spacing_profile(
     scale = spacing / float(np.median(kth))
     local: NDArray[np.float64] = np.maximum(kth * scale, spacing * 1e-3)
     return spacing, local
+
+
+def _cloud(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``points`` as a finite (n, 3) float64 array; 1D and 2D points get zero columns."""
+    array = np.asarray(points, dtype=np.float64)
+    if array.ndim != 2 or not 1 <= array.shape[1] <= 3:
+        raise PointCloudError(f"points must have shape (n, d) with d in 1..3, got {array.shape}")
+    if not np.isfinite(array).all():
+        raise PointCloudError("points contain NaN or infinite values")
+    if array.shape[1] < 3:
+        # a zero coordinate adds exactly 0 to every squared distance
+        array = np.hstack([array, np.zeros((len(array), 3 - array.shape[1]))])
+    return array
