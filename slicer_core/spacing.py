@@ -97,10 +97,15 @@ def spacing_profile(
     first = np.argmax(distances > 0, axis=1)
     nearest = distances[np.arange(len(points)), first]
     nearest = nearest[nearest > 0]
-    if len(nearest) == 0:
-        raise PointCloudError("the point spacing needs at least two distinct points")
-    spacing = float(np.median(nearest))
     kth = distances[:, -1]
+    if len(nearest) < len(points) / 2 or float(np.median(kth)) == 0.0:
+        # Mostly repeated points: their neighbours are copies. Measure the distinct ones.
+        unique, inverse = np.unique(points, axis=0, return_inverse=True)
+        if len(unique) < 2:
+            raise PointCloudError("the point spacing needs at least two distinct points")
+        spacing, distinct = spacing_profile(unique, neighbors=neighbors)
+        return spacing, distinct[inverse.ravel()]
+    spacing = float(np.median(nearest))
     scale = spacing / float(np.median(kth))
     local: NDArray[np.float64] = np.maximum(kth * scale, spacing * 1e-3)
     return spacing, local

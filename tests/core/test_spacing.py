@@ -220,3 +220,16 @@ def test_no_scipy_import(module: object) -> None:
             assert not any(alias.name.split(".")[0] == "scipy" for alias in node.names)
         if isinstance(node, ast.ImportFrom):
             assert (node.module or "").split(".")[0] != "scipy"
+
+
+def test_mostly_repeated_points_give_a_positive_profile() -> None:
+    # Every point repeated 10 times: its 6 nearest are its own copies.
+    rng = np.random.default_rng(3)
+    base = rng.uniform(0.0, 1.0, (50, 3))
+    cloud = np.repeat(base, 10, axis=0)
+    spacing, local = spacing_profile(cloud)
+    assert spacing > 0
+    assert np.all(local > 0) and np.all(np.isfinite(local))
+    distinct, distinct_local = spacing_profile(base)
+    assert spacing == distinct
+    np.testing.assert_array_equal(local, np.repeat(distinct_local, 10))
