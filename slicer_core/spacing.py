@@ -50,6 +50,9 @@ def point_spacing(
     distances = knn_distances(unique, 2, queries)
     positive = np.where(distances[:, 0] > 0, distances[:, 0], distances[:, 1])
     positive = positive[np.isfinite(positive) & (positive > 0)]
+    if len(positive) < len(distances) / 2 and len(unique) == len(points) > 2 * sample:
+        # A big cloud of mostly repeated points: measure its distinct points.
+        return point_spacing(np.unique(points, axis=0), sample=len(points), seed=seed)
     if len(positive) == 0:
         raise PointCloudError("the point spacing needs at least two distinct points")
     return float(np.median(positive))

@@ -233,3 +233,10 @@ def test_mostly_repeated_points_give_a_positive_profile() -> None:
     distinct, distinct_local = spacing_profile(base)
     assert spacing == distinct
     np.testing.assert_array_equal(local, np.repeat(distinct_local, 10))
+
+
+def test_big_cloud_of_repeated_points_has_the_spacing_of_its_distinct_points() -> None:
+    rng = np.random.default_rng(4)
+    base = rng.uniform(0.0, 1.0, (300, 3))
+    cloud = np.repeat(base, 5, axis=0)  # 1500 rows: more than 2 x the sample below
+    assert point_spacing(cloud, sample=100) == point_spacing(base)
