@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
@@ -42,6 +43,8 @@ REGISTERS = 8
 REACH = 2
 LEVEL_FACTOR = 4.0
 LAST_PASS_WORK = 8
+# Searches of at least this many points run on two threads (see _search_split).
+SPLIT_QUERIES = 50_000
 # Beyond this many candidates in the 27 cells around a point, they are offered with a
 # test against the k-th best first (_offer_few): most fail it.
 CROWDED = 1024
@@ -666,6 +669,48 @@ def _cell_size(
     return kept[1], kept[2]
 
 
+def _search_split(
+    ps: NDArray[np.float64],
+    keys: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    rows: NDArray[np.int64],
+    row: NDArray[np.int64],
+    lo: NDArray[np.float64],
+    cell: float,
+    counts: tuple[int, int, int],
+    k: int,
+    eps: float,
+    reach: int,
+    out: NDArray[np.float64],
+) -> NDArray[np.int64]:
+    """``_search`` on two threads for big inputs: each takes half of the sorted points.
+
+    The kernel releases the GIL and the halves write disjoint rows of ``out``, so the
+    result is the one of a single call; the deferred rows come back sorted.
+    """
+    nx, ny, nz = counts
+    queried = np.flatnonzero(row >= 0)
+    if len(queried) < SPLIT_QUERIES:
+        deferred: NDArray[np.int64] = _search(
+            ps, keys, starts, rows, row, lo, cell, nx, ny, nz, k, eps, reach, out
+        )
+        return deferred
+    cut = queried[len(queried) // 2]
+    first, second = row.copy(), row.copy()
+    first[cut:] = -1
+    second[:cut] = -1
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="slicer-knn") as pool:
+        halves = list(
+            pool.map(
+                lambda half: _search(
+                    ps, keys, starts, rows, half, lo, cell, nx, ny, nz, k, eps, reach, out
+                ),
+                (first, second),
+            )
+        )
+    return np.sort(np.concatenate(halves)).astype(np.int64)
+
+
 def knn_distances(
     points: NDArray[np.float64], k: int, queries: NDArray[np.intp] | None = None
 ) -> NDArray[np.float64]:
@@ -714,7 +759,9 @@ def knn_distances(
         one_cell = nx * ny * nz == 1
         eps = SLACK * max(scale, cell)
         reach = 0 if one_cell else REACH
-        pending = _search(ps, keys, starts, rows, row, lo, cell, nx, ny, nz, k, eps, reach, out)
+        pending = _search_split(
+            ps, keys, starts, rows, row, lo, cell, (nx, ny, nz), k, eps, reach, out
+        )
         if len(pending) == 0:
             return out
         if len(pending) * len(keys) <= LAST_PASS_WORK * n:

@@ -240,3 +240,13 @@ def test_big_cloud_of_repeated_points_has_the_spacing_of_its_distinct_points() -
     base = rng.uniform(0.0, 1.0, (300, 3))
     cloud = np.repeat(base, 5, axis=0)  # 1500 rows: more than 2 x the sample below
     assert point_spacing(cloud, sample=100) == point_spacing(base)
+
+
+def test_a_search_split_over_two_threads_equals_the_tree() -> None:
+    # More queries than SPLIT_QUERIES: the kNN search runs on two threads.
+    rng = np.random.default_rng(8)
+    n = _knn_kernel.SPLIT_QUERIES + 10_000
+    theta, phi = rng.uniform(0, 2 * np.pi, n), np.arccos(rng.uniform(-1, 1, n))
+    cloud = np.c_[np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)]
+    expected, _ = cKDTree(cloud).query(cloud, k=7)
+    np.testing.assert_array_equal(knn_distances(cloud, 6), expected[:, 1:])
