@@ -180,7 +180,7 @@ def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, o
 
 
 @njit(cache=True, nogil=True)
-def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far):  # type: ignore[no-untyped-def]
+def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max_backtracks):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
     Parameters
@@ -195,6 +195,8 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far):  #
         the seed of a walk around a hole east of it (first heading +y, hole on the right)
     far : float, how far the walk must get from its seed before it may close; -1 for
         0.49 times the class's extent (an outer boundary reaches the extreme points)
+    max_backtracks : int, the walk stalls after backing out of this many dead ends
+        (-1: no limit but the step bound)
 
     Returns
     -------
@@ -262,6 +264,7 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far):  #
     scratch_ang = np.empty(m, dtype=np.float64)
     status = STEP_LIMIT
     stop2 = stop_distance * stop_distance
+    backtracks = 0
     for _ in range(3 * m + 16):
         cur = path[length - 1]
         if near_count[cur] < 0:
@@ -351,7 +354,8 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far):  #
                     chosen = int(wide[pick, 0])
                     break
         if chosen < 0:
-            if length <= 1:
+            backtracks += 1
+            if length <= 1 or backtracks == max_backtracks + 1:
                 status = STALLED
                 break
             # Backtrack: drop the dead end (it stays used) and retry from the point before.

@@ -16,6 +16,7 @@ _GROWTH = 4  # the widest walk looks at this many times K neighbours first
 _ATTEMPTS = 3  # walks per class, K doubling each time
 _MIN_TURN = np.deg2rad(30.0)  # sharper right hairpins are tried last
 _STRAY_FRACTION = 0.01  # a ring may leave at most this share of its class outside
+_HOLE_BACKTRACKS = 16  # ... plus one per 16 points: then the walk around a hole gives up
 
 
 @dataclass(frozen=True)
@@ -87,7 +88,7 @@ def trace_contour(
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS):
         path, status = _trace_kernel.trace(
-            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, -1, -1.0
+            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, -1, -1.0, -1
         )
         attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
@@ -137,8 +138,19 @@ def trace_hole(
     extent = float(np.ptp(points, axis=0).max())
     cell = max(max_step, extent / 2048.0, 1e-12)
     k = int(min(neighbors, m - 1))
+    # A walk around a real hole follows its wall; one that keeps backing out of dead
+    # ends is wandering through a filled region (and costs as much as all its points).
+    backtracks = _HOLE_BACKTRACKS + m // 16
     path, status = _trace_kernel.trace(
-        points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, int(seed), float(far)
+        points,
+        k,
+        float(max_step),
+        float(stop_distance),
+        cell,
+        _MIN_TURN,
+        int(seed),
+        float(far),
+        backtracks,
     )
     ring = points[path]
     if status != _trace_kernel.CLOSED or len(ring) < 3 or signed_area(ring) == 0.0:
