@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
-_CANDIDATES = 4
+from slicer_core._distance_kernel import nearest_segment_distances
 
 
 def contour_segments(
@@ -20,10 +18,6 @@ def contour_segments(
     Returns
     -------
     starts, ends : (s, 2) float64
-    exact : bool
-        False skips the ball check: the result may then exceed the true distance,
-        by at most half a sample step when the point is near the segments (enough
-        for thresholds, not for the accuracy metric).
     """
     starts, ends = [], []
     for ring, is_closed in zip(rings, closed, strict=True):
@@ -50,61 +44,37 @@ def distances_to_segments(
 ) -> NDArray[np.float64]:
     """Distance from each point to the nearest of the segments (formula 10), exactly.
 
-    Segments are densified into samples at most ``step`` apart; a KD-tree over the
-    samples names a few candidate segments per point, and the exact point-to-segment
-    distance is taken over those. The nearest segment has a sample within
-    ``best + step / 2`` of the point, so where the candidates do not cover that
-    ball, every sample inside it is checked too: the result is exact.
+    The distance to a segment is the distance to its closest point (a zero-length
+    segment is a point). A numba kernel (``_distance_kernel``) buckets the segments
+    into a uniform grid over their bounding box, about two median segment lengths a
+    cell, each segment in every cell it passes through; each point searches rings
+    of cells around its own until one holds a segment, then the other cells that
+    meet the disc of the best distance found: the result is the exact minimum.
+    Safe to call from several threads at once (the kernel releases the GIL).
 
     Parameters
     ----------
     points : (n, 2) float64
+        Any float array layout is accepted; a point with a NaN coordinate gets NaN.
     starts, ends : (s, 2) float64
+    exact : bool
+        Accepted for compatibility and ignored: the result is always exact (it used
+        to allow a cheaper over-estimate).
 
     Returns
     -------
     (n,) float64
+        ``+inf`` for every point when there are no segments (s == 0).
     """
+    points = np.ascontiguousarray(points, dtype=np.float64)
     if len(points) == 0:
         return np.zeros(0)
-    lengths = np.linalg.norm(ends - starts, axis=1)
-    step = float(np.median(lengths[lengths > 0])) / 2 if np.any(lengths > 0) else 1.0
-    pieces = np.maximum(1, np.ceil(lengths / step)).astype(np.int64)
-    owner = np.repeat(np.arange(len(starts)), pieces + 1)
-    offsets = np.arange(len(owner)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
-    t = offsets / np.repeat(pieces, pieces + 1)
-    samples = starts[owner] + t[:, None] * (ends[owner] - starts[owner])
-    k = min(_CANDIDATES, len(samples))
-    tree = cKDTree(samples)
-    sample_distance, nearest = tree.query(points, k=k)
-    sample_distance = sample_distance.reshape(len(points), k)
-    nearest = nearest.reshape(len(points), k)
-    best = np.full(len(points), np.inf)
-    for column in range(k):
-        segment = owner[nearest[:, column]]
-        best = np.minimum(best, _point_segment(points, starts[segment], ends[segment]))
-    # Samples longer than step / 2 apart along a segment: the exact nearest segment
-    # has a sample within best + step / 2 (half the longest piece, to be safe).
-    reach = best + float((lengths / pieces).max()) / 2
-    if not exact:
-        return best
-    uncovered = np.flatnonzero((sample_distance[:, -1] < reach) & (len(samples) > k))
-    if len(uncovered):
-        balls = tree.query_ball_point(points[uncovered], r=reach[uncovered])
-        sizes = np.fromiter((len(b) for b in balls), dtype=np.intp, count=len(balls))
-        rows = np.repeat(uncovered, sizes)
-        segment = owner[np.fromiter(chain.from_iterable(balls), dtype=np.intp)]
-        checked = _point_segment(points[rows], starts[segment], ends[segment])
-        np.minimum.at(best, rows, checked)
-    return best
-
-
-def _point_segment(
-    p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    ab = b - a
-    denom = (ab * ab).sum(axis=1)
-    t = np.where(denom > 0, ((p - a) * ab).sum(axis=1) / np.where(denom > 0, denom, 1), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = a + t[:, None] * ab
-    return np.asarray(np.linalg.norm(p - closest, axis=1))
+    if len(starts) == 0:
+        return np.full(len(points), np.inf)
+    return np.asarray(
+        nearest_segment_distances(
+            points,
+            np.ascontiguousarray(starts, dtype=np.float64),
+            np.ascontiguousarray(ends, dtype=np.float64),
+        )
+    )
