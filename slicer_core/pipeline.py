@@ -372,6 +372,8 @@ def _hole_wall(
     # The seed: the first point met going west from the inner points' centre (the
     # middle of the hole when the inner points line it), within a band of r.
     cx, cy = projected[inner].mean(axis=0)
+    if float(np.hypot(points[:, 0] - cx, points[:, 1] - cy).min()) < params.cluster_distance:
+        return None  # the inner points fill the middle: no hole to walk around
     rest = points[keep]
     west = np.flatnonzero(
         (rest[:, 0] < cx) & (np.abs(rest[:, 1] - cy) <= params.cluster_distance / 2)
