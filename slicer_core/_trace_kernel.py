@@ -314,26 +314,30 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
         grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
         chosen = _first_free(pts, cur, scratch_idx, scratch_ang, count, grid, seg_a, seg_b, alive)
         if chosen < 0:
-            # The unused points within 8 r (and the seed), gathered once for all tries;
-            # cells whose points are all used are skipped.
-            widest = max_step * 8.0
-            span = math.ceil(widest / cell)
+            # The unused points within 8 r (and the seed), gathered as the tries widen,
+            # each cell once; cells whose points are all used are skipped.
             gi = int((pts[cur, 0] - x0) / cell)
             gj = int((pts[cur, 1] - y0) / cell)
             count = 0
-            for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
-                for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
-                    cell_id = ci * ny + cj
-                    if free_in_cell[cell_id] == 0:
-                        continue
-                    for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
-                        c = cell_points[e]
-                        if not used[c]:
-                            count = _gather(pts, cur, c, widest, bx, by, wide, count)
             if seed_ok and seed != cur:
-                count = _gather(pts, cur, seed, widest, bx, by, wide, count)
+                count = _gather(pts, cur, seed, max_step * 8.0, bx, by, wide, count)
+            done = -1  # cells within this Chebyshev span of (gi, gj) are gathered
             for attempt in range(1, 5):
                 radius = max_step * 2.0 ** min(attempt, 3)
+                # Gather the square ring of cells the wider radius adds (once).
+                span = math.ceil(radius / cell)
+                for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
+                    for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
+                        if max(abs(ci - gi), abs(cj - gj)) <= done:
+                            continue
+                        cell_id = ci * ny + cj
+                        if free_in_cell[cell_id] == 0:
+                            continue
+                        for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
+                            c = cell_points[e]
+                            if not used[c]:
+                                count = _gather(pts, cur, c, max_step * 8.0, bx, by, wide, count)
+                done = max(done, span)
                 kept = 0
                 for j in range(count):
                     angle = wide[j, 2]
