@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from slicer_core._grid import bucket_points, cell_of, grid_shape
+from slicer_core._jit import njit
 
 # Cells are about this many median segment lengths wide (before grid_shape's cap).
 CELL_LENGTHS = 2.0

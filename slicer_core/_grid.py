@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from slicer_core._jit import njit
 
 # Grids never get more cells than this many per bucketed item (plus a floor), so that
 # a far outlier or a tiny cell cannot make a huge, mostly empty grid.

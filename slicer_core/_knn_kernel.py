@@ -6,8 +6,9 @@ import math
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
+
+from slicer_core._jit import njit
 
 # The grid aims at about this many points per occupied cell and neighbour wanted (for
 # k = 6 about 3.3 a cell: then the 27 cells around a point nearly always hold its k

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from slicer_core._jit import njit
 
 CLOSED = 0
 STALLED = 1

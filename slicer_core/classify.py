@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from slicer_core._grid import bucket_points, cell_of, grid_shape
+from slicer_core._jit import njit
 
 
 def classify_points(
