@@ -294,7 +294,7 @@ def _ring_texts(rings: list[NDArray[np.float64]]) -> list[str]:
 @functools.cache
 def _kernel() -> Callable[..., int]:
     """`_write_rings` compiled (and cached on disk): numba is imported only when needed."""
-    from numba import njit
+    from slicer_core._jit import njit
 
     kernel: Callable[..., int] = njit(cache=True, nogil=True)(_write_rings)
     return kernel
