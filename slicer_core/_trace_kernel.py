@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from slicer_core._grid import bucket_points, cell_of
 from slicer_core._jit import njit
 
 CLOSED = 0
@@ -181,6 +182,16 @@ def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, o
 
 
 @njit(cache=True, nogil=True)
+def _ensure_nearest(pts, p, k, radius, points_grid, near_idx, near_count, near_d2):  # type: ignore[no-untyped-def]
+    """Fill row ``p`` of the lazily built neighbour table unless it is filled already."""
+    if near_count[p] < 0:
+        x0, y0, cell, nx, ny, start, items = points_grid
+        near_count[p] = _nearest(
+            pts, p, k, radius, x0, y0, cell, nx, ny, start, items, near_idx[p], near_d2
+        )
+
+
+@njit(cache=True, nogil=True)
 def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max_backtracks):  # type: ignore[no-untyped-def]
     """Walk the boundary of one class by minimum angle; see ``contour.trace_contour``.
 
@@ -219,20 +230,13 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
     nx = int((pts[:, 0].max() - x0) / cell) + 1
     ny = int((pts[:, 1].max() - y0) / cell) + 1
     head = np.full(nx * ny, -1, dtype=np.int64)
-    # Points bucketed by grid cell (counting sort): cell_points[cell_start[c]:...].
+    # Points bucketed by grid cell: cell_points[cell_start[c]:cell_start[c + 1]].
+    cell_start, cell_points = bucket_points(pts, x0, y0, cell, nx, ny)
     point_cell = np.empty(m, dtype=np.int64)
     for i in range(m):
-        point_cell[i] = int((pts[i, 0] - x0) / cell) * ny + int((pts[i, 1] - y0) / cell)
-    cell_start = np.zeros(nx * ny + 1, dtype=np.int64)
-    for i in range(m):
-        cell_start[point_cell[i] + 1] += 1
-    for c in range(nx * ny):
-        cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
-    cell_points = np.empty(m, dtype=np.int64)
-    for i in range(m):
-        cell_points[fill[point_cell[i]]] = i
-        fill[point_cell[i]] += 1
+        ci, cj = cell_of(pts[i, 0], pts[i, 1], x0, y0, cell, nx, ny)
+        point_cell[i] = ci * ny + cj
+    points_grid = (x0, y0, cell, nx, ny, cell_start, cell_points)
     # Unused points per cell (a cell of used points is skipped by the wide search).
     free_in_cell = np.diff(cell_start)
     wide = np.empty((m + 1, 3), dtype=np.float64)  # point, squared distance, angle
@@ -268,22 +272,7 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
     backtracks = 0
     for _ in range(3 * m + 16):
         cur = path[length - 1]
-        if near_count[cur] < 0:
-            near_count[cur] = _nearest(
-                pts,
-                cur,
-                k,
-                max_step,
-                x0,
-                y0,
-                cell,
-                nx,
-                ny,
-                cell_start,
-                cell_points,
-                near_idx[cur],
-                near_d2,
-            )
+        _ensure_nearest(pts, cur, k, max_step, points_grid, near_idx, near_count, near_d2)
         # e1 from the latest path point at least epsilon away: steps inside a clump of
         # near-coincident points would give a meaningless frame.
         ex, ey = 0.0, 0.0
@@ -396,22 +385,7 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
             free_in_cell[point_cell[chosen]] -= 1
         # Absorb the points within epsilon of the new vertex: stepping between them
         # would zigzag inside a clump and wall the walk in with its own tiny edges.
-        if near_count[chosen] < 0:
-            near_count[chosen] = _nearest(
-                pts,
-                chosen,
-                k,
-                max_step,
-                x0,
-                y0,
-                cell,
-                nx,
-                ny,
-                cell_start,
-                cell_points,
-                near_idx[chosen],
-                near_d2,
-            )
+        _ensure_nearest(pts, chosen, k, max_step, points_grid, near_idx, near_count, near_d2)
         for j in range(near_count[chosen]):
             c = near_idx[chosen, j]
             dxs = pts[c, 0] - pts[chosen, 0]
