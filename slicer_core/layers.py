@@ -105,3 +105,17 @@ def slab_bounds(
     starts = np.searchsorted(sorted_z, heights - half_thickness - slack, side="left")
     stops = np.searchsorted(sorted_z, heights + half_thickness + slack, side="right")
     return starts, stops
+
+
+def height_order(z: NDArray[np.float64]) -> NDArray[np.intp]:
+    """The stable argsort of finite heights ``(n,)``, as ``np.argsort(z, kind="stable")``.
+
+    Without ties every sort gives the same permutation, so numpy's quicksort (twice as
+    fast as its merge sort on a million heights) is used, and the stable sort only
+    when two heights are equal.
+    """
+    order: NDArray[np.intp] = np.argsort(z)
+    ordered = z[order]
+    if len(z) > 1 and bool(np.any(ordered[1:] == ordered[:-1])):
+        order = np.argsort(z, kind="stable")
+    return order

@@ -16,7 +16,7 @@ from slicer_core.auto import cluster_radius, resolve_parameters
 from slicer_core.classify import classify_points
 from slicer_core.contour import TracedRing, trace_contour, trace_hole
 from slicer_core.errors import ParameterError, PointCloudError
-from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
+from slicer_core.layers import height_order, plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import group_max, merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
@@ -139,7 +139,7 @@ def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> Slic
     rotation = rotation_to_z(parameters.build_direction)
     if not np.array_equal(rotation, np.eye(3)):
         cloud = cloud @ rotation.T
-    order = np.argsort(cloud[:, 2], kind="stable")
+    order = height_order(cloud[:, 2])
     cloud = cloud[order]
     z = cloud[:, 2]
     heights, thickness = plan_heights(

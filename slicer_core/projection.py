@@ -233,6 +233,7 @@ def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
         x0, y0, candidates[:, 0].max(), candidates[:, 1].max(), radius / 4, candidates.shape[0]
     )
     start, items = bucket_points(candidates, x0, y0, cell, nx, ny)
+    ordered = candidates[items]  # each cell's candidates side by side in memory
     r2 = radius * radius
     result = np.full(queries.shape[0], -1, dtype=np.int64)
     for q in range(queries.shape[0]):
@@ -260,17 +261,16 @@ def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
                         continue
                     c = i * ny + j
                     for e in range(start[c], start[c + 1]):
-                        p = items[e]
-                        dx = candidates[p, 0] - qx
-                        dy = candidates[p, 1] - qy
+                        dx = ordered[e, 0] - qx
+                        dy = ordered[e, 1] - qy
                         dxy = dx * dx + dy * dy
                         if dxy > r2:
                             continue
-                        dz = candidates[p, 2] - qz
+                        dz = ordered[e, 2] - qz
                         d = dxy + dz * dz
-                        if d < best or (d == best and p < found):
+                        if d < best or (d == best and items[e] < found):
                             best = d
-                            found = p
+                            found = items[e]
             gap = rho * cell
             if gap * gap > min(r2, best) or (
                 qi - rho <= 0 and qj - rho <= 0 and qi + rho >= nx - 1 and qj + rho >= ny - 1

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from slicer_core.errors import ParameterError
-from slicer_core.layers import plan_heights, rotation_to_z, slab_bounds
+from slicer_core.layers import height_order, plan_heights, rotation_to_z, slab_bounds
 
 DIRECTIONS = {
     "+z": (0.0, 0.0, 1.0),
@@ -196,3 +196,18 @@ def test_slabs_of_a_plan_contain_the_lowest_and_highest_point(
     starts, stops = slab_bounds(np.array([z_min, z_max]), heights, thickness / 2)
     assert starts[0] == 0, f"z_min is below the first slab by {heights[0] - thickness / 2 - z_min}"
     assert stops[-1] == 2, f"z_max is above the last slab by {z_max - heights[-1] - thickness / 2}"
+
+
+@pytest.mark.parametrize(
+    "heights",
+    [
+        np.random.default_rng(0).normal(size=2000),  # no ties
+        np.round(np.random.default_rng(1).normal(size=2000), 1),  # many ties
+        np.array([0.0, -0.0, 1.0, -0.0, 0.0, -1e-300, 1e-300, -5.0, 5e-324, -5e-324]),
+        np.zeros(0),
+        np.ones(1),
+    ],
+    ids=["distinct", "ties", "signed-zeros", "empty", "one"],
+)
+def test_height_order_is_the_stable_argsort(heights: np.ndarray) -> None:
+    np.testing.assert_array_equal(height_order(heights), np.argsort(heights, kind="stable"))
