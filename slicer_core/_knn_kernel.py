@@ -750,7 +750,7 @@ def knn_distances(
         nx, ny, nz = _grid_counts(extent, cell)
         order, sorted_keys = _sort_keys(cell_keys, nx * ny)
         keys, starts = _distinct(sorted_keys)
-        ps = points[order]
+        ps = np.take(points, order, axis=0)  # (faster than points[order] for rows)
         target = np.full(n, -1, dtype=np.int64)
         target[wanted[pending]] = pending
         row = target[order]
