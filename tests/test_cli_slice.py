@@ -318,3 +318,24 @@ def test_write_atomically_into_a_missing_folder_names_the_target(tmp_path: Path)
     with pytest.raises(FileNotFoundError) as caught:
         write_atomically(target, "x")
     assert caught.value.filename == str(target)
+
+
+def test_console_slice_ends_fast_with_its_files_written_and_streams_flushed(
+    tmp_path: Path, cloud: Path
+) -> None:
+    # A one-shot command leaves by os._exit: its summary line and its files must be
+    # complete anyway.
+    out, svg = tmp_path / "r.json", tmp_path / "r.svg"
+    command = ["slice", str(cloud), "-o", str(out), "--layers", "3", "--svg", str(svg)]
+    completed = subprocess.run(
+        [sys.executable, "-m", "service.cli", *command],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stderr.rstrip().splitlines()[-1].startswith("slicer: 3 layers")
+    assert len(result_from_json(out.read_text()).layers) == 3
+    ET.fromstring(svg.read_text())  # whole, parseable
+    assert not list(tmp_path.glob(".*.part"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -47,5 +48,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+# Commands that compute, write their files and end: nothing is left to clean up.
+ONE_SHOT = frozenset({"info", "slice"})
+
+
+def console(argv: Sequence[str] | None = None) -> None:
+    """The ``slicer`` console script: ``main``, then the exit.
+
+    After a one-shot command the interpreter's teardown (freeing numba's compiled
+    code, numpy's arrays and every module: 0.15-0.2 s of a 3 s slice) does nothing
+    the user needs, so the process ends at once once its output streams are flushed
+    (its files are already written and closed). Servers exit the usual way.
+    """
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    code = main(arguments)
+    command = next((a for a in arguments if not a.startswith("-")), None)
+    if command in ONE_SHOT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

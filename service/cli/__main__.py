@@ -1,7 +1,5 @@
 """``python -m service.cli``."""
 
-import sys
+from service.cli import console
 
-from service.cli import main
-
-sys.exit(main())
+console()
