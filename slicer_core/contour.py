@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from slicer_core import _trace_kernel
 from slicer_core.accuracy import distances_to_segments
-from slicer_core.topology import points_in_ring, ring_edges, signed_area
+from slicer_core.topology import points_in_ring, ring_edges, ring_perimeter, signed_area
 
 _GROWTH = 4  # the widest walk looks at this many times K neighbours first
 _ATTEMPTS = 3  # walks per class, K doubling each time
@@ -181,14 +181,12 @@ def _judge(
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
-    starts, ends = ring_edges(ring)
-    perimeter = float(np.hypot(*(ends - starts).T).sum())
-    width = 2.0 * abs(signed_area(ring)) / perimeter
+    width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
     outside = ~points_in_ring(points, ring)
     if outside.any():
-        far = distances_to_segments(points[outside], starts, ends, exact=False) > max_step
+        far = distances_to_segments(points[outside], *ring_edges(ring)) > max_step
         stray = int(far.sum())
         if stray > _STRAY_FRACTION * len(points):
             return TracedRing(

@@ -21,7 +21,13 @@ from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import group_max, merge_groups, project_points
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.spacing import point_spacing, spacing_profile
-from slicer_core.topology import nest_rings, points_in_ring, ring_edges, signed_area
+from slicer_core.topology import (
+    nest_rings,
+    points_in_ring,
+    ring_edges,
+    ring_perimeter,
+    signed_area,
+)
 
 Progress = Callable[[int, int], None]
 
@@ -349,8 +355,9 @@ def _hole_wall(
 
     Walls a few spacings apart share one class, and the outer ring dips onto the inner
     wall where the outer one has a gap, which breaks the inner points into arcs. So
-    the class (without the outer ring's vertices) is walked once more, around the
-    empty middle, from its westmost inner point (see ``trace_hole``). The ring counts
+    the class (without the outer ring's vertices) is walked once more around the
+    empty middle (see ``trace_hole``), from the first point met going west from the
+    inner points' centre, if no class point lies within r of it. The ring counts
     if it lies inside the outer ring, on average a few spacings from it (a second
     wall, not the first one seen from inside), encloses a share of its area, and its
     points (the class points nearer to it than to the outer ring) cross the plane and
@@ -405,15 +412,10 @@ def _hole_wall(
         return None
     # A wall is sampled about as densely as the one around it; a ring strung between
     # stray points inside a sparse section is not.
-    density = len(nearer) / _perimeter(hole.points)
-    if density < HOLE_DENSITY * (len(members) - len(nearer)) / _perimeter(ring):
+    density = len(nearer) / ring_perimeter(hole.points)
+    if density < HOLE_DENSITY * (len(members) - len(nearer)) / ring_perimeter(ring):
         return None
     return nearer, hole
-
-
-def _perimeter(ring: NDArray[np.float64]) -> float:
-    starts, ends = ring_edges(ring)
-    return float(np.hypot(*(ends - starts).T).sum())
 
 
 def _rows(points: NDArray[np.float64]) -> NDArray[np.void]:

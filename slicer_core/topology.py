@@ -27,6 +27,12 @@ def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> ND
     return inside
 
 
+def ring_perimeter(ring: NDArray[np.float64]) -> float:
+    """Length of an implicitly closed ring ``(L, 2)``, the closing edge included."""
+    starts, ends = ring_edges(ring)
+    return float(np.hypot(*(ends - starts).T).sum())
+
+
 def ring_edges(ring: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Starts and ends ``(L, 2)`` of an implicitly closed ring's edges, the closing one last."""
     return ring, np.concatenate((ring[1:], ring[:1]))
