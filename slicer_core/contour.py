@@ -44,6 +44,7 @@ def trace_contour(
     max_step: float,
     stop_distance: float,
     min_width: float = 0.0,
+    attempts: int | None = None,
 ) -> TracedRing:
     """Trace the outer boundary of one class of projected points.
 
@@ -71,6 +72,9 @@ def trace_contour(
     min_width : float
         A closed ring thinner than this on average (twice its area over its
         perimeter) is a sliver around an open arc or a stray clump, returned open.
+    attempts : int, optional
+        Walks at most (default 3), K doubling after a walk that gives no acceptable
+        ring.
 
     Returns
     -------
@@ -86,7 +90,7 @@ def trace_contour(
     cell = max(max_step, extent / 2048.0, 1e-12)
     k = int(min(neighbors, k_max))
     attempt = TracedRing(points[:0], False, "not traced")
-    for _ in range(_ATTEMPTS):
+    for _ in range(_ATTEMPTS if attempts is None else max(1, attempts)):
         path, status = _trace_kernel.trace(
             points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, -1, -1.0, -1
         )

@@ -306,12 +306,18 @@ def _trace_class(
       their own; the ring is kept, and an inner ring that holds most of them is
       added (nesting makes it a hole).
     """
+    # A class without a single virtual edge lies in the slab without crossing the plane
+    # (a flat base on the build plate, say): whatever ring it makes is reported as a
+    # patch, so its walk is not retried with more neighbours (a walk through a filled
+    # patch backs out of nearly every point, and a wider one does it again).
+    patch = params.method != "vertical" and not on_edge[members].any()
     traced = trace_contour(
         projected[members],
         neighbors=params.neighbors,
         max_step=params.cluster_distance,
         stop_distance=params.stop_distance,
         min_width=SLIVER_SPACINGS * params.point_spacing,
+        attempts=1 if patch else None,
     )
     if radii is None or depth == 0 or len(members) < 6:
         return [(members, traced)]

@@ -413,3 +413,25 @@ def test_regression_virtual_edge_drops_points_with_an_empty_column() -> None:
     top = result.layers[-1]
     assert top.points == int(np.sum(np.vstack([wall, cap])[:, 2] >= 0.8))
     assert any(c.closed and not c.hole for c in top.contours)
+
+
+def test_a_flat_disk_inside_one_slab_is_reported_as_a_patch_not_a_section() -> None:
+    # A tube (radius 1, z in [0, 1]) with a flat disk (radius 0.5) floating just above
+    # the plane of one layer: the disk has no virtual edge (no point under it within R),
+    # so it bounds no section; the wall's ring stays the layer's only closed contour.
+    rng = np.random.default_rng(11)
+    wall = _cylinder(20_000, seed=11)
+    layers = 10
+    index = 4
+    height = (index + 0.5) / layers
+    radius, angle = 0.5 * np.sqrt(rng.uniform(0, 1, 3000)), rng.uniform(0, 2 * np.pi, 3000)
+    disk = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(3000, height + 0.02)]
+    cloud = np.vstack([wall, disk, [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]])  # keep z in [0, 1]
+    result = slice_point_cloud(cloud, SliceParameters(layers=layers))
+    layer = result.layers[index]
+    assert layer.z == pytest.approx(height, abs=1e-9)
+    closed = [c for c in layer.contours if c.closed]
+    assert len(closed) == 1 and not closed[0].hole
+    assert closed[0].area == pytest.approx(math.pi, rel=AREA_TOLERANCE)
+    reasons = [c.reason or "" for c in layer.contours if not c.closed]
+    assert any("patch" in reason for reason in reasons), reasons
