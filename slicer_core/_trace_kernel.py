@@ -103,39 +103,28 @@ def _gather(pts, cur, c, radius, bx, by, wide, count):  # type: ignore[no-untype
 
 
 @njit(cache=True, nogil=True)
-def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive):  # type: ignore[no-untyped-def]
+def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive, wide):  # type: ignore[no-untyped-def]
     """The candidate of smallest angle whose edge from cur crosses no path segment, or -1.
 
-    ``idx[:count]``, ``ang[:count]`` are the candidates; both are reordered.
+    ``idx[:count]``, ``ang[:count]`` are the candidates (both are reordered): point
+    indices, or, when ``wide`` has rows, rows of ``wide`` (point, squared distance,
+    angle), where a crossing row gets angle -1 so that later tries skip it (the path
+    does not change between tries: it would cross again).
     """
+    rows = wide.shape[0] > 0
     while count > 0:
         best = 0
         for j in range(1, count):
             if ang[j] < ang[best]:
                 best = j
         c = idx[best]
-        if _edge_is_free(pts, cur, c, grid, (seg_a, seg_b, alive)):
+        point = int(wide[c, 0]) if rows else c
+        if _edge_is_free(pts, cur, point, grid, (seg_a, seg_b, alive)):
             return c
+        if rows:
+            wide[c, 2] = -1.0
         count -= 1
         idx[best] = idx[count]
-        ang[best] = ang[count]
-    return -1
-
-
-@njit(cache=True, nogil=True)
-def _first_free_row(pts, cur, wide, rows, ang, count, grid, seg_a, seg_b, alive):  # type: ignore[no-untyped-def]
-    """``_first_free`` over rows of ``wide``; a crossing row gets angle -1 (skipped later)."""
-    while count > 0:
-        best = 0
-        for j in range(1, count):
-            if ang[j] < ang[best]:
-                best = j
-        row = rows[best]
-        if _edge_is_free(pts, cur, int(wide[row, 0]), grid, (seg_a, seg_b, alive)):
-            return row
-        wide[row, 2] = -1.0  # the path does not change between tries: it crosses again
-        count -= 1
-        rows[best] = rows[count]
         ang[best] = ang[count]
     return -1
 
@@ -240,6 +229,7 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
     # Unused points per cell (a cell of used points is skipped by the wide search).
     free_in_cell = np.diff(cell_start)
     wide = np.empty((m + 1, 3), dtype=np.float64)  # point, squared distance, angle
+    no_rows = wide[:0]  # (candidates given as point indices)
     # The K nearest within r of each point, found when the walk first stands on it.
     k = max(min(k_first, m - 1), 1)
     near_idx = np.empty((m, k), dtype=np.int64)
@@ -302,7 +292,9 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
                     scratch_ang[count] = angle
                     count += 1
         grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
-        chosen = _first_free(pts, cur, scratch_idx, scratch_ang, count, grid, seg_a, seg_b, alive)
+        chosen = _first_free(
+            pts, cur, scratch_idx, scratch_ang, count, grid, seg_a, seg_b, alive, no_rows
+        )
         if chosen < 0:
             # The unused points within 8 r (and the seed), gathered as the tries widen,
             # each cell once; cells whose points are all used are skipped.
@@ -341,8 +333,8 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
                     scratch_idx[kept] = j
                     scratch_ang[kept] = angle
                     kept += 1
-                pick = _first_free_row(
-                    pts, cur, wide, scratch_idx, scratch_ang, kept, grid, seg_a, seg_b, alive
+                pick = _first_free(
+                    pts, cur, scratch_idx, scratch_ang, kept, grid, seg_a, seg_b, alive, wide
                 )
                 if pick >= 0:
                     chosen = int(wide[pick, 0])

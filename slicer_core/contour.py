@@ -86,14 +86,10 @@ def trace_contour(
     if m < 3:
         return TracedRing(points.copy(), False, f"class has {m} point(s), a ring needs 3")
     k_max = min(m - 1, max(neighbors * _GROWTH, neighbors + 1))
-    extent = float(np.ptp(points, axis=0).max())
-    cell = max(max_step, extent / 2048.0, 1e-12)
     k = int(min(neighbors, k_max))
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS if attempts is None else max(1, attempts)):
-        path, status = _trace_kernel.trace(
-            points, k, float(max_step), float(stop_distance), cell, _MIN_TURN, -1, -1.0, -1
-        )
+        path, status = _walk(points, k, max_step, stop_distance)
         attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
             return attempt
@@ -139,22 +135,16 @@ def trace_hole(
     m = len(points)
     if m < 3:
         return TracedRing(points.copy(), False, f"class has {m} point(s), a ring needs 3")
-    extent = float(np.ptp(points, axis=0).max())
-    cell = max(max_step, extent / 2048.0, 1e-12)
-    k = int(min(neighbors, m - 1))
     # A walk around a real hole follows its wall; one that keeps backing out of dead
     # ends is wandering through a filled region (and costs as much as all its points).
-    backtracks = _HOLE_BACKTRACKS + m // 16
-    path, status = _trace_kernel.trace(
+    path, status = _walk(
         points,
-        k,
-        float(max_step),
-        float(stop_distance),
-        cell,
-        _MIN_TURN,
-        int(seed),
-        float(far),
-        backtracks,
+        int(min(neighbors, m - 1)),
+        max_step,
+        stop_distance,
+        seed=seed,
+        far=far,
+        max_backtracks=_HOLE_BACKTRACKS + m // 16,
     )
     ring = points[path]
     if status != _trace_kernel.CLOSED or len(ring) < 3 or signed_area(ring) == 0.0:
@@ -167,6 +157,34 @@ def trace_hole(
         if int(deep.sum()) > _STRAY_FRACTION * m:
             return TracedRing(ring, False, "the ring around the hole encloses class points")
     return TracedRing(ring, True, None)
+
+
+def _walk(
+    points: NDArray[np.float64],
+    k: int,
+    max_step: float,
+    stop_distance: float,
+    *,
+    seed: int = -1,
+    far: float = -1.0,
+    max_backtracks: int = -1,
+) -> tuple[NDArray[np.int64], int]:
+    """One walk of the kernel: ``(path, status)``; -1 picks the outer walk's defaults."""
+    extent = float(np.ptp(points, axis=0).max())
+    cell = max(max_step, extent / 2048.0, 1e-12)  # the kernel's grids: cells >= r
+    path: NDArray[np.int64]
+    path, status = _trace_kernel.trace(
+        points,
+        k,
+        float(max_step),
+        float(stop_distance),
+        cell,
+        _MIN_TURN,
+        int(seed),
+        float(far),
+        int(max_backtracks),
+    )
+    return path, int(status)
 
 
 def _judge(

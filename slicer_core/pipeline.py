@@ -182,26 +182,22 @@ def slice_layers(
     slice (layers not started are dropped) and propagates.
     """
     count = max(1, min(threads or os.cpu_count() or 1, MAX_THREADS, stop - first))
-    if count == 1:
+    pool = ThreadPoolExecutor(count, thread_name_prefix="slicer-layer") if count > 1 else None
+    try:
+        if pool is None:
+            sliced = (_plan_layer(plan, index) for index in range(first, stop))
+        else:
+            futures = [pool.submit(_plan_layer, plan, index) for index in range(first, stop)]
+            sliced = (future.result() for future in futures)
         layers = []
-        for index in range(first, stop):
-            layers.append(_plan_layer(plan, index))
+        for index, layer in zip(range(first, stop), sliced, strict=True):
+            layers.append(layer)
             if progress is not None:
                 progress(index)
         return layers
-    with ThreadPoolExecutor(max_workers=count, thread_name_prefix="slicer-layer") as pool:
-        futures = [pool.submit(_plan_layer, plan, index) for index in range(first, stop)]
-        try:
-            layers = []
-            for index, future in zip(range(first, stop), futures, strict=True):
-                layers.append(future.result())
-                if progress is not None:
-                    progress(index)
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
-    return layers
+    finally:
+        if pool is not None:  # after an exception: drop the layers not started
+            pool.shutdown(cancel_futures=True)
 
 
 def _plan_layer(plan: SlicePlan, index: int) -> Layer:
