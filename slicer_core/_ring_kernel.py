@@ -33,24 +33,23 @@ def points_inside(points, ring):  # type: ignore[no-untyped-def]
         return inside
     bands = max(1, size // 2)
     height = (y1 - y0) / bands
+    # Each edge's bands, then the edges bucketed by band (CSR: edges[count[b]:...]).
+    first = np.empty(size, dtype=np.int64)
+    last = np.empty(size, dtype=np.int64)
     count = np.zeros(bands + 1, dtype=np.int64)
     for e in range(size):
         lo = min(ring[e, 1], ring[(e + 1) % size, 1])
         hi = max(ring[e, 1], ring[(e + 1) % size, 1])
-        first = min(int((lo - y0) / height), bands - 1)
-        last = min(int((hi - y0) / height), bands - 1)
-        for b in range(first, last + 1):
+        first[e] = min(int((lo - y0) / height), bands - 1)
+        last[e] = min(int((hi - y0) / height), bands - 1)
+        for b in range(first[e], last[e] + 1):
             count[b + 1] += 1
     for b in range(bands):
         count[b + 1] += count[b]
     fill = count[:-1].copy()
     edges = np.empty(count[-1], dtype=np.int64)
     for e in range(size):
-        lo = min(ring[e, 1], ring[(e + 1) % size, 1])
-        hi = max(ring[e, 1], ring[(e + 1) % size, 1])
-        first = min(int((lo - y0) / height), bands - 1)
-        last = min(int((hi - y0) / height), bands - 1)
-        for b in range(first, last + 1):
+        for b in range(first[e], last[e] + 1):
             edges[fill[b]] = e
             fill[b] += 1
     for p in range(n):
