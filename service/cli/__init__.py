@@ -27,8 +27,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the process exit code (0 ok, 1 bad input, 2 bad arguments)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    return _run(build_parser().parse_args(argv))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the parsed command; return the exit code (see ``main``)."""
     try:
         code: int = args.run(args)
     except SlicerError as error:
@@ -60,10 +63,9 @@ def console(argv: Sequence[str] | None = None) -> None:
     the user needs, so the process ends at once once its output streams are flushed
     (its files are already written and closed). Servers exit the usual way.
     """
-    arguments = sys.argv[1:] if argv is None else list(argv)
-    code = main(arguments)
-    command = next((a for a in arguments if not a.startswith("-")), None)
-    if command in ONE_SHOT:
+    args = build_parser().parse_args(argv)
+    code = _run(args)
+    if args.command in ONE_SHOT:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
