@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core._distance_kernel import nearest_segment_distances
+from slicer_core.topology import ring_edges
 
 
 def contour_segments(
@@ -27,9 +28,9 @@ def contour_segments(
             starts.append(ring)
             ends.append(ring)
             continue
-        following = np.roll(ring, -1, axis=0) if is_closed else ring[1:]
-        starts.append(ring if is_closed else ring[:-1])
-        ends.append(following)
+        first, last = ring_edges(ring) if is_closed else (ring[:-1], ring[1:])
+        starts.append(first)
+        ends.append(last)
     if not starts:
         return np.zeros((0, 2)), np.zeros((0, 2))
     return np.concatenate(starts), np.concatenate(ends)
