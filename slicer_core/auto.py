@@ -31,6 +31,12 @@ CLUSTER_DISTANCE_SPACINGS = 8.0
 CLUSTER_DISTANCE_GAPS = 10.0
 STRIP_DENSITY = 0.22  # points per s^2 of a random sample whose median spacing is s
 DEFAULT_NEIGHBORS = 12
+# The section at height h is where the surface crosses the plane h, whatever the layer
+# thickness t: it is taken from the points of a band around h at least this many
+# spacings thick (the slab itself when t is thicker), so that a point near the plane
+# finds its partner across it. The rules above read the band's thickness, not t: none
+# of them grows as t shrinks.
+SECTION_BAND_SPACINGS = 6.0
 STOP_DISTANCE_SPACINGS = 0.5
 
 
@@ -79,21 +85,26 @@ def resolve_parameters(
     ResolvedParameters
     """
     s = point_spacing
+    band = section_band(point_spacing, layer_thickness)
     return ResolvedParameters(
         method=parameters.method,
         layer_thickness=layer_thickness,
         build_direction=parameters.build_direction,
         column_radius=_or(
             parameters.column_radius,
-            max(COLUMN_RADIUS_SPACINGS * s, COLUMN_RADIUS_THICKNESSES * layer_thickness),
+            max(COLUMN_RADIUS_SPACINGS * s, COLUMN_RADIUS_THICKNESSES * band),
         ),
-        cluster_distance=_or(
-            parameters.cluster_distance, float(cluster_radius(s, layer_thickness))
-        ),
+        cluster_distance=_or(parameters.cluster_distance, float(cluster_radius(s, band))),
         neighbors=parameters.neighbors if parameters.neighbors is not None else DEFAULT_NEIGHBORS,
         stop_distance=_or(parameters.stop_distance, STOP_DISTANCE_SPACINGS * s),
         point_spacing=s,
+        section_band=band,
     )
+
+
+def section_band(point_spacing: float, layer_thickness: float) -> float:
+    """Thickness of the band a section is taken from: ``max(t, 6 s)`` (see above)."""
+    return max(float(layer_thickness), SECTION_BAND_SPACINGS * float(point_spacing))
 
 
 def _or(value: float | None, default: float) -> float:

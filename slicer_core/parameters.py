@@ -101,3 +101,7 @@ class ResolvedParameters:
     neighbors: int
     stop_distance: float
     point_spacing: float
+    section_band: float = 0.0
+    """Thickness of the band of points each section is taken from: the layer thickness,
+    or more where layers are thinner than a few spacings (0.0 in results read from
+    documents written before it existed)."""

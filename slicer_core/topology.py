@@ -1,8 +1,9 @@
-"""Nest a layer's rings: a ring inside an odd number of others is a hole."""
+"""Nest and validate a layer's rings: holes by the even-odd rule, a valid polygon set."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -74,3 +75,125 @@ def nest_rings(
         ccw = signed_area(ring) > 0
         oriented.append(ring[::-1].copy() if ccw == hole else ring)
     return oriented, holes
+
+
+@dataclass(frozen=True)
+class ValidRings:
+    """A layer's closed rings made a valid polygon set (see :func:`valid_rings`).
+
+    Attributes
+    ----------
+    kept : list of int
+        Indices (into the input) of the rings that stay sections.
+    oriented : list of (L_i, 2) float64
+        Those rings, outer ones counter-clockwise, holes clockwise.
+    holes : list of bool
+    dropped : list of (int, str)
+        The other rings, each with the reason it is not a section.
+    """
+
+    kept: list[int]
+    oriented: list[NDArray[np.float64]]
+    holes: list[bool]
+    dropped: list[tuple[int, str]]
+
+
+def valid_rings(rings: Sequence[NDArray[np.float64]]) -> ValidRings:
+    """Keep the closed rings that form a valid polygon set; say why the others do not.
+
+    Every kept ring is simple with a non-zero area, no two kept rings cross or touch,
+    and by the even-odd rule each hole lies strictly inside its outer ring and the
+    outer rings are disjoint: ``shapely.is_valid`` of the layer's MultiPolygon holds.
+    Of two rings that meet, the smaller one is dropped (the larger one carries more
+    of the section).
+
+    Parameters
+    ----------
+    rings : sequence of (L_i, 2) float64
+        Closed rings, implicitly closed, any orientation.
+
+    Returns
+    -------
+    ValidRings
+    """
+    dropped: list[tuple[int, str]] = []
+    candidates: list[int] = []
+    for i, ring in enumerate(rings):
+        reason = _ring_fault(ring)
+        if reason is None:
+            candidates.append(i)
+        else:
+            dropped.append((i, reason))
+    kept = _disjoint(rings, candidates, dropped)
+    oriented, holes = nest_rings([rings[i] for i in kept])
+    kept, oriented, holes = _valid_polygons(kept, oriented, holes, dropped)
+    return ValidRings(kept, oriented, holes, sorted(dropped))
+
+
+def _ring_fault(ring: NDArray[np.float64]) -> str | None:
+    """Why ``(L, 2)`` cannot bound a section on its own, or None."""
+    if len(ring) < 3 or len(np.unique(ring, axis=0)) < 3:
+        return "the ring has fewer than 3 distinct points"
+    if abs(signed_area(ring)) <= 0.0:
+        return "the ring encloses no area"
+    if not shapely.LinearRing(ring).is_simple:
+        return "the ring crosses itself"
+    return None
+
+
+def _disjoint(
+    rings: Sequence[NDArray[np.float64]], candidates: list[int], dropped: list[tuple[int, str]]
+) -> list[int]:
+    """The candidates less the smaller ring of every pair that crosses or touches."""
+    lines = [shapely.LinearRing(rings[i]) for i in candidates]
+    if len(lines) < 2:
+        return candidates
+    areas = np.array([abs(signed_area(rings[i])) for i in candidates])
+    tree = shapely.STRtree(lines)
+    left, right = tree.query(lines, predicate="intersects")
+    pairs = [(a, b) for a, b in zip(left.tolist(), right.tolist(), strict=True) if a < b]
+    alive = np.ones(len(candidates), dtype=bool)
+    # Largest first: a large ring crossed by many small ones keeps its place.
+    for a, b in sorted(pairs, key=lambda p: -max(areas[p[0]], areas[p[1]])):
+        if alive[a] and alive[b]:
+            loser = b if areas[b] < areas[a] or (areas[b] == areas[a] and b > a) else a
+            alive[loser] = False
+            dropped.append((candidates[loser], "the ring crosses or touches a larger section"))
+    return [c for c, keep in zip(candidates, alive, strict=True) if keep]
+
+
+def _valid_polygons(
+    kept: list[int],
+    oriented: list[NDArray[np.float64]],
+    holes: list[bool],
+    dropped: list[tuple[int, str]],
+) -> tuple[list[int], list[NDArray[np.float64]], list[bool]]:
+    """Drop what still makes the assembled layer invalid (a floating-point edge case)."""
+    while kept and not shapely.is_valid(layer_polygons(oriented, holes)):
+        # The last resort: drop the smallest ring and nest again.
+        smallest = int(np.argmin([abs(signed_area(r)) for r in oriented]))
+        dropped.append((kept[smallest], "the ring makes the layer an invalid polygon set"))
+        del kept[smallest]
+        oriented, holes = nest_rings([oriented[i] for i in range(len(oriented)) if i != smallest])
+    return kept, oriented, holes
+
+
+def layer_polygons(
+    oriented: Sequence[NDArray[np.float64]], holes: Sequence[bool]
+) -> shapely.MultiPolygon:
+    """The layer's region as a MultiPolygon: each hole put into the smallest outer
+    ring that contains it (rings as :func:`nest_rings` returns them)."""
+    outers = [i for i, hole in enumerate(holes) if not hole]
+    shells = [shapely.Polygon(oriented[i]) for i in outers]
+    inner: list[list[NDArray[np.float64]]] = [[] for _ in outers]
+    areas = [abs(signed_area(oriented[i])) for i in outers]
+    for i, hole in enumerate(holes):
+        if not hole:
+            continue
+        probe = shapely.Point(oriented[i][0])
+        around = [k for k, shell in enumerate(shells) if shell.contains(probe)]
+        if around:
+            inner[min(around, key=lambda k: areas[k])].append(oriented[i])
+    return shapely.MultiPolygon(
+        [shapely.Polygon(oriented[i], inner[k]) for k, i in enumerate(outers)]
+    )

@@ -38,7 +38,7 @@ def ranges(layers: int, size: int) -> list[tuple[int, int]]:
 def save_plan(folder: Path, plan: Plan, source: dict[str, Any]) -> None:
     """Write the plan into ``folder`` (arrays as ``.npy`` so that parts map them)."""
     folder.mkdir(parents=True, exist_ok=True)
-    for name in ("cloud", "heights", "starts", "stops"):
+    for name in ("cloud", "heights", "starts", "stops", "band_starts", "band_stops"):
         np.save(folder / f"{name}.npy", getattr(plan, name))
     if plan.local is not None:
         np.save(folder / "local.npy", plan.local)
@@ -60,6 +60,8 @@ def load_plan(folder: Path) -> tuple[Plan, dict[str, Any]]:
         heights=np.load(folder / "heights.npy"),
         starts=np.load(folder / "starts.npy"),
         stops=np.load(folder / "stops.npy"),
+        band_starts=np.load(folder / "band_starts.npy"),
+        band_stops=np.load(folder / "band_stops.npy"),
         resolved=resolved,
     )
     return plan, source

@@ -336,18 +336,34 @@ def test_auto_parameters_follow_the_rules() -> None:
     resolved = resolve_parameters(SliceParameters(), point_spacing=0.5, layer_thickness=0.2)
     assert resolved.point_spacing == 0.5
     assert resolved.layer_thickness == 0.2
+    # t = 0.2 is thin against s = 0.5: the section is taken from a band of 6 s, and
+    # the rules read the band, not t.
+    band = auto.SECTION_BAND_SPACINGS * 0.5
+    assert resolved.section_band == pytest.approx(band)
     assert resolved.column_radius == pytest.approx(
-        max(auto.COLUMN_RADIUS_SPACINGS * 0.5, auto.COLUMN_RADIUS_THICKNESSES * 0.2)
+        max(auto.COLUMN_RADIUS_SPACINGS * 0.5, auto.COLUMN_RADIUS_THICKNESSES * band)
     )
-    # t = 0.2 is thin against s = 0.5: the strip-gap term wins over 8 s.
-    gap = 0.5 * 0.5 / (auto.STRIP_DENSITY * 0.2)
-    assert resolved.cluster_distance == pytest.approx(auto.CLUSTER_DISTANCE_GAPS * gap)
+    gap = 0.5 * 0.5 / (auto.STRIP_DENSITY * band)
+    assert resolved.cluster_distance == pytest.approx(
+        max(auto.CLUSTER_DISTANCE_SPACINGS * 0.5, auto.CLUSTER_DISTANCE_GAPS * gap)
+    )
     thick = resolve_parameters(SliceParameters(), point_spacing=0.5, layer_thickness=10.0)
+    assert thick.section_band == 10.0
     assert thick.cluster_distance == pytest.approx(auto.CLUSTER_DISTANCE_SPACINGS * 0.5)
     assert resolved.stop_distance == pytest.approx(auto.STOP_DISTANCE_SPACINGS * 0.5)
     assert resolved.neighbors == auto.DEFAULT_NEIGHBORS
     assert resolved.method == "compound"
     assert resolved.build_direction == (0.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("thickness", [1e-6, 1e-3, 0.05, 0.5])
+def test_no_automatic_rule_grows_as_layers_thin(thickness: float) -> None:
+    # Regression: r grew as 1/t (dragon at 1000 layers resolved r = 139 on a 200-wide
+    # part); every rule must stay a small multiple of the spacing however thin t is.
+    resolved = resolve_parameters(SliceParameters(), point_spacing=1.0, layer_thickness=thickness)
+    assert resolved.cluster_distance <= 10.0
+    assert resolved.column_radius <= 20.0
+    assert resolved.section_band == pytest.approx(auto.SECTION_BAND_SPACINGS)
 
 
 @pytest.mark.parametrize(
@@ -357,11 +373,13 @@ def test_auto_column_radius_takes_the_larger_rule(spacing: float, thickness: flo
     resolved = resolve_parameters(
         SliceParameters(), point_spacing=spacing, layer_thickness=thickness
     )
+    band = resolved.section_band
+    assert band == pytest.approx(max(thickness, auto.SECTION_BAND_SPACINGS * spacing))
     assert resolved.column_radius >= auto.COLUMN_RADIUS_SPACINGS * spacing
-    assert resolved.column_radius >= auto.COLUMN_RADIUS_THICKNESSES * thickness
+    assert resolved.column_radius >= auto.COLUMN_RADIUS_THICKNESSES * band
     assert resolved.column_radius in (
         pytest.approx(auto.COLUMN_RADIUS_SPACINGS * spacing),
-        pytest.approx(auto.COLUMN_RADIUS_THICKNESSES * thickness),
+        pytest.approx(auto.COLUMN_RADIUS_THICKNESSES * band),
     )
 
 
@@ -415,7 +433,7 @@ def test_regression_virtual_edge_drops_points_with_an_empty_column() -> None:
     assert any(c.closed and not c.hole for c in top.contours)
 
 
-def test_a_flat_disk_inside_one_slab_is_reported_as_a_patch_not_a_section() -> None:
+def test_a_flat_disk_inside_one_slab_bounds_no_section() -> None:
     # A tube (radius 1, z in [0, 1]) with a flat disk (radius 0.5) floating just above
     # the plane of one layer: the disk has no virtual edge (no point under it within R),
     # so it bounds no section; the wall's ring stays the layer's only closed contour.
@@ -433,5 +451,7 @@ def test_a_flat_disk_inside_one_slab_is_reported_as_a_patch_not_a_section() -> N
     closed = [c for c in layer.contours if c.closed]
     assert len(closed) == 1 and not closed[0].hole
     assert closed[0].area == pytest.approx(math.pi, rel=AREA_TOLERANCE)
+    # The disk is either reported as a patch or, farther than one spacing from the
+    # plane and without a virtual edge, not projected at all: never a section.
     reasons = [c.reason or "" for c in layer.contours if not c.closed]
-    assert any("patch" in reason for reason in reasons), reasons
+    assert all("patch" in reason for reason in reasons), reasons

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 import shapely
 
-from slicer_core.topology import nest_rings, points_in_ring, signed_area
+from slicer_core.topology import (
+    layer_polygons,
+    nest_rings,
+    points_in_ring,
+    signed_area,
+    valid_rings,
+)
 
 
 def _square(
@@ -193,3 +199,62 @@ def test_points_in_ring_of_a_square_with_a_notch() -> None:
     ring = np.array([[0, 0], [4, 0], [4, 4], [2, 4], [2, 1], [1, 1], [1, 4], [0, 4]], float)
     points = np.array([[0.5, 2.0], [1.5, 2.0], [3.0, 3.0], [5.0, 1.0], [1.5, 0.5], [2.0, -1]])
     assert points_in_ring(points, ring).tolist() == [True, False, True, False, True, False]
+
+
+# -- valid_rings: a layer is a valid polygon set (issue 9 item 3) -------------------------
+
+
+def _box(x: float, y: float, w: float) -> np.ndarray:
+    return np.array([[x, y], [x + w, y], [x + w, y + w], [x, y + w]], dtype=np.float64)
+
+
+@pytest.mark.parametrize(
+    ("rings", "kept", "reasons"),
+    [
+        ([_box(0, 0, 10), _box(2, 2, 3)], [0, 1], []),
+        # regression (bunny along y, layer 0): a "hole" partly outside its outer ring
+        ([_box(0, 0, 10), _box(8, 2, 4)], [0], ["crosses or touches"]),
+        # rings touching at a corner print as one wall of zero width
+        ([_box(0, 0, 10), _box(10, 10, 2)], [0], ["crosses or touches"]),
+        # a hole touching its outer ring from inside
+        ([_box(0, 0, 10), _box(0, 2, 3)], [0], ["crosses or touches"]),
+        ([np.array([[0, 0], [2, 2], [2, 0], [0, 2], [-1, 1]], dtype=float)], [], ["itself"]),
+        ([np.array([[0, 0], [1, 1], [2, 2]], dtype=float)], [], ["no area"]),
+        ([np.array([[0, 0], [1, 1], [1, 1], [0, 0]], dtype=float)], [], ["fewer than 3"]),
+        # an island inside a hole is its own outer ring: valid
+        ([_box(0, 0, 10), _box(2, 2, 6), _box(4, 4, 2)], [0, 1, 2], []),
+        ([], [], []),
+    ],
+    ids=[
+        "hole",
+        "hole-crosses",
+        "corner",
+        "hole-touches",
+        "bowtie",
+        "flat",
+        "dups",
+        "island",
+        "none",
+    ],
+)
+def test_valid_rings_keeps_a_valid_polygon_set(
+    rings: list[np.ndarray], kept: list[int], reasons: list[str]
+) -> None:
+    checked = valid_rings(rings)
+    assert sorted(checked.kept) == kept
+    assert len(checked.dropped) == len(reasons)
+    for (_, why), expected in zip(checked.dropped, reasons, strict=True):
+        assert expected in why
+    region = layer_polygons(checked.oriented, checked.holes)
+    assert shapely.is_valid(region), shapely.is_valid_reason(region)
+    for ring, hole in zip(checked.oriented, checked.holes, strict=True):
+        assert (signed_area(ring) < 0) == hole
+
+
+def test_valid_rings_of_random_squares_always_valid() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        rings = [_box(*rng.uniform(0, 10, 2), w=float(rng.uniform(0.5, 6))) for _ in range(8)]
+        checked = valid_rings(rings)
+        assert len(checked.kept) + len(checked.dropped) == len(rings)
+        assert shapely.is_valid(layer_polygons(checked.oriented, checked.holes))

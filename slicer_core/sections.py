@@ -1,0 +1,318 @@
+"""Turn a layer's projected points into closed sections and open curves, with reasons."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from slicer_core.accuracy import distances_to_segments
+from slicer_core.auto import cluster_radius
+from slicer_core.classify import classify_points
+from slicer_core.contour import TracedRing, trace_contour, trace_hole
+from slicer_core.parameters import ResolvedParameters
+from slicer_core.result import Contour
+from slicer_core.topology import (
+    nest_rings,
+    points_in_ring,
+    ring_edges,
+    ring_perimeter,
+    signed_area,
+    valid_rings,
+)
+
+# A hole whose class points lie deeper than this (median, in spacings) inside its ring
+# is a filled patch, not a wall.
+PATCH_DEPTH_SPACINGS = 2.0
+# A class of local radii that makes no ring is split with radii this much smaller,
+# at most this many times.
+SPLIT_FACTOR = 0.6
+SPLIT_DEPTH = 2
+# A closed ring that leaves more than this share of its class deeper inside than this
+# many spacings encloses a second, close wall: the inner points are traced apart.
+INNER_WALL_SPACINGS = 2.0
+INNER_WALL_SHARE = 0.1
+# ... and a ring traced from those inner points counts if its class holds this share
+# of them and lines its ring (median depth at most one spacing: a wall, not a patch).
+INNER_WALL_HOLD = 0.5
+INNER_WALL_EDGE_SHARE = 0.5  # ... and crosses the plane (virtual edges), unlike a floor
+INNER_WALL_AREA = 0.05  # ... and encloses this share of the outer ring's area
+# The walk around a hole looks at this many times K neighbours (the inner wall's points
+# bunch, and its K nearest may all lie behind the walk).
+HOLE_NEIGHBORS = 4
+# ... and its ring counts if the points lining it are at least this dense (per length)
+# relative to the outer ring's (measured: 0.84 to 1.09 on thin pipes, 0.40 for a ring
+# strung between stray points inside a hoof of the noisy horse).
+HOLE_DENSITY = 0.6
+# A closed ring thinner on average than this (in spacings) is a sliver, not a section.
+SLIVER_SPACINGS = 1.0
+# ... and one with fewer virtual-edge points than this share bounds no section.
+PATCH_EDGE_SHARE = 0.1
+_PATCH = "a filled patch (a surface lying in the slab), not a section of a wall"
+
+
+def layer_sections(
+    projected: NDArray[np.float64],
+    on_edge: NDArray[np.bool_],
+    spacing: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+) -> tuple[Contour, ...]:
+    """A layer's contours: closed sections forming a valid polygon set, then open curves.
+
+    The points are split into classes (local radii from ``spacing`` when given), one
+    ring is traced per class (looking again at classes that hide a second curve, see
+    ``_trace_class``), rings that bound no section (a surface lying in the slab, a
+    filled patch nested in a ring) are reported open, and of the rest only those that
+    form a valid polygon set stay sections (:func:`slicer_core.topology.valid_rings`):
+    each ring simple, no two crossing or touching, holes strictly inside their outer.
+    Every other ring or walk is an open contour with its reason.
+
+    Parameters
+    ----------
+    projected : (k, 2) float64
+        The layer's projected points, near-coincident ones merged.
+    on_edge : (k,) bool
+        True where a point came from a virtual edge.
+    spacing : (k,) float64 or None
+        Each point's local spacing (automatic r); None for a fixed r.
+    params : ResolvedParameters
+
+    Returns
+    -------
+    tuple of Contour
+        Closed sections (outer counter-clockwise, holes clockwise), then open ones.
+    """
+    rings: list[NDArray[np.float64]] = []
+    members_of: list[NDArray[np.intp]] = []
+    open_contours: list[Contour] = []
+    if len(projected):
+        radii = None if spacing is None else cluster_radius(spacing, params.section_band)
+        labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
+        order = np.argsort(labels, kind="stable")
+        for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+            for members, traced in _trace_class(
+                projected, group, radii, on_edge, params, SPLIT_DEPTH
+            ):
+                if traced.closed:
+                    rings.append(traced.points)
+                    members_of.append(members)
+                else:
+                    open_contours.append(_open(traced.points, len(members), traced.reason))
+    keep = _crossing(projected, rings, members_of, on_edge, params, open_contours)
+    checked = valid_rings([rings[i] for i in keep])
+    for i, reason in checked.dropped:
+        open_contours.append(_open(rings[keep[i]], len(members_of[keep[i]]), reason))
+    contours = [
+        Contour(_frozen(ring), True, hole, signed_area(ring), len(members_of[keep[i]]))
+        for i, ring, hole in zip(checked.kept, checked.oriented, checked.holes, strict=True)
+    ]
+    return (*contours, *open_contours)
+
+
+def _crossing(
+    projected: NDArray[np.float64],
+    rings: list[NDArray[np.float64]],
+    members_of: list[NDArray[np.intp]],
+    on_edge: NDArray[np.bool_],
+    params: ResolvedParameters,
+    open_contours: list[Contour],
+) -> list[int]:
+    """The rings that bound a section; the others are appended to ``open_contours``.
+
+    A class with (almost) no virtual edge is a surface lying in the slab that does not
+    cross the plane: no section. A filled patch nested in a ring bounds no hole.
+    """
+    _, holes = nest_rings(rings)
+    keep = []
+    for i, (ring, hole) in enumerate(zip(rings, holes, strict=True)):
+        members = members_of[i]
+        crossing = params.method == "vertical" or on_edge[members].mean() >= PATCH_EDGE_SHARE
+        if not crossing or (hole and _is_patch(projected[members], ring, params.point_spacing)):
+            open_contours.append(_open(ring, len(members), _PATCH))
+        else:
+            keep.append(i)
+    return keep
+
+
+def _open(points: NDArray[np.float64], class_points: int, reason: str | None) -> Contour:
+    return Contour(_frozen(points), False, False, 0.0, class_points, reason)
+
+
+def _frozen(array: NDArray[np.float64]) -> NDArray[np.float64]:
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+def _trace_class(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64] | None,
+    on_edge: NDArray[np.bool_],
+    params: ResolvedParameters,
+    depth: int,
+) -> list[tuple[NDArray[np.intp], TracedRing]]:
+    """Trace one class; with local radii, look again at classes that hide a second curve.
+
+    Local radii hold a sparse curve together, but where two sections pass close by
+    they can join them into one class. Two cases are looked at again, down to
+    ``depth`` times:
+
+    - the class makes no ring (two curves side by side): it is classified again with
+      radii ``SPLIT_FACTOR`` times smaller and each part traced;
+    - the ring leaves a share of its class deep inside (a second wall close inside,
+      as in a thin-walled tube): those inner points are classified and traced on
+      their own; the ring is kept, and an inner ring that holds most of them is
+      added (nesting makes it a hole).
+    """
+    # A class without a single virtual edge lies in the slab without crossing the plane
+    # (a flat base on the build plate, say): whatever ring it makes is reported as a
+    # patch, so its walk is not retried with more neighbours (a walk through a filled
+    # patch backs out of nearly every point, and a wider one does it again).
+    patch = params.method != "vertical" and not on_edge[members].any()
+    traced = trace_contour(
+        projected[members],
+        neighbors=params.neighbors,
+        max_step=params.cluster_distance,
+        stop_distance=params.stop_distance,
+        min_width=SLIVER_SPACINGS * params.point_spacing,
+        attempts=1 if patch else None,
+    )
+    if radii is None or depth == 0 or len(members) < 6:
+        return [(members, traced)]
+    if traced.closed:
+        ring = traced.points
+        d = distances_to_segments(projected[members], *ring_edges(ring))
+        inside = points_in_ring(projected[members], ring)
+        inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
+        if len(inner) <= INNER_WALL_SHARE * len(members):
+            return [(members, traced)]
+        walls = [
+            (part, ring)
+            for part, ring in _trace_subclasses(projected, inner, radii, on_edge, params, depth)
+            if ring.closed
+            and len(part) >= INNER_WALL_HOLD * len(inner)
+            and on_edge[part].mean() >= INNER_WALL_EDGE_SHARE
+            and abs(signed_area(ring.points)) >= INNER_WALL_AREA * abs(signed_area(traced.points))
+            and _median_depth(projected[part], ring.points) <= params.point_spacing
+        ]
+        if not walls:
+            hole = _hole_wall(projected, members, traced.points, d, on_edge, inner, params)
+            walls = [] if hole is None else [hole]
+        # Only a coherent inner wall counts: scattered bits inside are left as they were.
+        return [(members, traced), *walls] if walls else [(members, traced)]
+    smaller = radii.copy()
+    smaller[members] *= SPLIT_FACTOR
+    parts = _trace_subclasses(projected, members, smaller, on_edge, params, depth)
+    return parts if len(parts) > 1 else [(members, traced)]
+
+
+def _trace_subclasses(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64],
+    on_edge: NDArray[np.bool_],
+    params: ResolvedParameters,
+    depth: int,
+) -> list[tuple[NDArray[np.intp], TracedRing]]:
+    labels = classify_points(
+        projected[members], cluster_distance=params.cluster_distance, radii=radii[members]
+    )
+    order = np.argsort(labels, kind="stable")
+    parts = []
+    for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+        parts.extend(_trace_class(projected, members[part], radii, on_edge, params, depth - 1))
+    return parts
+
+
+def _hole_wall(
+    projected: NDArray[np.float64],
+    members: NDArray[np.intp],
+    ring: NDArray[np.float64],
+    depth: NDArray[np.float64],
+    on_edge: NDArray[np.bool_],
+    inner: NDArray[np.intp],
+    params: ResolvedParameters,
+) -> tuple[NDArray[np.intp], TracedRing] | None:
+    """An inner wall too close to the outer one to be a class of its own, as a hole.
+
+    Walls a few spacings apart share one class, and the outer ring dips onto the inner
+    wall where the outer one has a gap, which breaks the inner points into arcs. So
+    the class (without the outer ring's vertices) is walked once more around the
+    empty middle (see ``trace_hole``), from the first point met going west from the
+    inner points' centre, if no class point lies within r of it. The ring counts
+    if it lies inside the outer ring, on average a few spacings from it (a second
+    wall, not the first one seen from inside), encloses a share of its area, and its
+    points (the class points nearer to it than to the outer ring) cross the plane and
+    line it about as densely as the outer ring's points line that one.
+
+    Parameters
+    ----------
+    projected : (k, 2) float64
+    members : (m,) intp, the class
+    ring : (L, 2) float64, the class's outer ring
+    depth : (m,) float64, each member's distance to ``ring``
+    on_edge : (k,) bool
+    inner : (j,) intp, the members inside ``ring``, deeper than a wall's thickness
+    params : ResolvedParameters
+    """
+    points = projected[members]
+    on_ring = np.isin(_rows(points), _rows(ring))
+    keep = np.flatnonzero(~on_ring)
+    # The seed: the first point met going west from the inner points' centre (the
+    # middle of the hole when the inner points line it), within a band of r.
+    cx, cy = projected[inner].mean(axis=0)
+    if float(np.hypot(points[:, 0] - cx, points[:, 1] - cy).min()) < params.cluster_distance:
+        return None  # the inner points fill the middle: no hole to walk around
+    rest = points[keep]
+    west = np.flatnonzero(
+        (rest[:, 0] < cx) & (np.abs(rest[:, 1] - cy) <= params.cluster_distance / 2)
+    )
+    if len(keep) < 3 or len(west) == 0:
+        return None
+    seed = west[np.argmax(rest[west, 0])]
+    far = 0.49 * float(np.ptp(projected[inner], axis=0).max())
+    hole = trace_hole(
+        rest,
+        int(seed),
+        neighbors=params.neighbors * HOLE_NEIGHBORS,
+        max_step=params.cluster_distance,
+        stop_distance=params.stop_distance,
+        far=far,
+    )
+    if not hole.closed:
+        return None
+    spacing = params.point_spacing
+    gap = distances_to_segments(hole.points, *ring_edges(ring))
+    if float(np.median(gap)) < INNER_WALL_SPACINGS * spacing:
+        return None  # the same wall seen from inside
+    if abs(signed_area(hole.points)) < INNER_WALL_AREA * abs(signed_area(ring)):
+        return None
+    if not shapely.Polygon(ring).contains(shapely.Polygon(hole.points)):
+        return None
+    nearer = members[distances_to_segments(points, *ring_edges(hole.points)) < depth]
+    if len(nearer) == 0 or on_edge[nearer].mean() < INNER_WALL_EDGE_SHARE:
+        return None
+    # A wall is sampled about as densely as the one around it; a ring strung between
+    # stray points inside a sparse section is not.
+    density = len(nearer) / ring_perimeter(hole.points)
+    if density < HOLE_DENSITY * (len(members) - len(nearer)) / ring_perimeter(ring):
+        return None
+    return nearer, hole
+
+
+def _rows(points: NDArray[np.float64]) -> NDArray[np.void]:
+    """Each row of ``(n, 2)`` float64 as one opaque value (for exact row matching)."""
+    contiguous = np.ascontiguousarray(points, dtype=np.float64)
+    return contiguous.view(np.dtype((np.void, 16))).ravel()
+
+
+def _is_patch(members: NDArray[np.float64], ring: NDArray[np.float64], spacing: float) -> bool:
+    """True when a class fills its ring instead of lining it (median depth > a few s)."""
+    return _median_depth(members, ring) > PATCH_DEPTH_SPACINGS * spacing
+
+
+def _median_depth(members: NDArray[np.float64], ring: NDArray[np.float64]) -> float:
+    """Median distance from a class's points ``(m, 2)`` to its ring ``(L, 2)``."""
+    d = distances_to_segments(members, *ring_edges(ring))
+    return float(np.median(d))
