@@ -137,6 +137,87 @@ def sample_surface(
     return np.ascontiguousarray(points)
 
 
+def sample_patchy(
+    mesh: trimesh.Trimesh,
+    n: int,
+    *,
+    seed: int,
+    ratio: float = 8.0,
+    cells: int = 40,
+    sparse_share: float = 0.5,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Seeded surface samples whose areal density drops ``ratio`` times in random patches.
+
+    The surface is cut into the Voronoi cells (nearest seed in 3D) of ``cells`` seeds
+    drawn on it; each cell is sparse with probability ``sparse_share`` (at least one
+    sparse and one dense cell). A sparse cell keeps a point with probability
+    ``1 / ratio``, a dense one keeps every point: the density jumps by exactly
+    ``ratio`` across a cell border, with no transition (occlusion, a dark patch).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The surface.
+    n : int
+        Number of points returned.
+    seed : int
+        Seed of ``np.random.default_rng``.
+    ratio : float
+        Dense-to-sparse areal density ratio, >= 1.
+    cells : int
+        Number of Voronoi seeds, >= 2.
+    sparse_share : float
+        Probability that a cell is sparse, in (0, 1).
+
+    Returns
+    -------
+    points : (n, 3) float64
+    sparse : (n,) bool
+        True for the points of sparse cells.
+    """
+    if ratio < 1.0 or cells < 2 or not 0.0 < sparse_share < 1.0:
+        raise ValueError(f"need ratio >= 1, cells >= 2, 0 < sparse_share < 1: {ratio, cells}")
+    rng = np.random.default_rng([seed, 2])
+    seeds = sample_surface(mesh, cells, seed=seed + 7_919)
+    is_sparse = rng.random(cells) < sparse_share
+    is_sparse[:2] = [True, False]
+    tree = cKDTree(seeds)
+    keep_probability = np.where(is_sparse, 1.0 / ratio, 1.0)
+    chunks: list[NDArray[np.float64]] = []
+    flags: list[NDArray[np.bool_]] = []
+    have, draw = 0, 0
+    while have < n:
+        candidates = sample_surface(mesh, max(2 * (n - have), 1024), seed=seed + 104_729 * draw)
+        draw += 1
+        cell = tree.query(candidates)[1]
+        keep = rng.random(len(candidates)) < keep_probability[cell]
+        chunks.append(candidates[keep])
+        flags.append(is_sparse[cell[keep]])
+        have += int(keep.sum())
+    return np.concatenate(chunks)[:n], np.concatenate(flags)[:n]
+
+
+def area_spacing(mesh: trimesh.Trimesh, n: int) -> float:
+    """``sqrt(area / n)``: the side of the square each of ``n`` surface samples covers.
+
+    The benchmark's unit of the point spacing s (issue 9's t/s figures use it): for
+    uniform random samples it is about 2.1 times the median nearest-neighbour
+    distance (:func:`median_spacing`).
+    """
+    return math.sqrt(float(mesh.area) / n)
+
+
+def median_spacing(points: NDArray[np.float64]) -> float:
+    """Median distance from a point to its nearest distinct neighbour (the benchmark's unit).
+
+    The tests' own definition, so that the unit does not move with the pipeline's
+    spacing estimate.
+    """
+    unique = np.unique(np.asarray(points, dtype=np.float64), axis=0)
+    distances, _ = cKDTree(unique).query(unique, k=2)
+    return float(np.median(distances[:, 1]))
+
+
 def layer_heights(points: NDArray[np.float64], layers: int) -> NDArray[np.float64]:
     """Slab centres of ``layers`` equal slabs between the lowest and highest z."""
     z = np.asarray(points, dtype=np.float64)[:, 2]
