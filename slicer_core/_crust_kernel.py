@@ -1,0 +1,456 @@
+"""Curve-reconstruction kernels in numba: 2D k nearest, merging, NN-crust edges, degree-2 graph."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slicer_core._jit import njit
+
+# A hashed grid's table has at least this many slots per occupied cell (a power of 2).
+SLOTS_PER_CELL = 2
+
+
+@njit(cache=True, nogil=True)
+def _slot(key, mask):  # type: ignore[no-untyped-def]
+    """The first table slot of a cell key (splitmix64's finaliser, masked)."""
+    h = np.uint64(key) + np.uint64(0x9E3779B97F4A7C15)
+    h = (h ^ (h >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    h = (h ^ (h >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return np.int64((h ^ (h >> np.uint64(31))) & np.uint64(mask))
+
+
+@njit(cache=True, nogil=True)
+def hashed_grid(xy, cell):  # type: ignore[no-untyped-def]
+    """Points sorted into square cells of side ``cell``, occupied cells found by hashing.
+
+    Only occupied cells cost memory, so a thin curve in a wide box is cheap.
+
+    Returns
+    -------
+    items : (n,) int64, point indices, cell after cell
+    starts : (m + 1,) int64, occupied cell ``c`` holds ``items[starts[c]:starts[c + 1]]``
+    table_keys, table_cells : (size,) int64, open-addressing table key -> cell (-1 free)
+    columns : int, cell key = ``ix * columns + iy``
+    x0, y0 : float, the grid's origin
+    """
+    n = xy.shape[0]
+    x0, y0 = xy[:, 0].min(), xy[:, 1].min()
+    columns = np.int64((xy[:, 1].max() - y0) / cell) + 3
+    keys = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        keys[p] = np.int64((xy[p, 0] - x0) / cell) * columns + np.int64((xy[p, 1] - y0) / cell)
+    items = np.argsort(keys, kind="mergesort")
+    starts = np.empty(n + 1, dtype=np.int64)
+    cell_keys = np.empty(n, dtype=np.int64)
+    m = 0
+    for a in range(n):
+        key = keys[items[a]]
+        if a == 0 or key != cell_keys[m - 1]:
+            cell_keys[m] = key
+            starts[m] = a
+            m += 1
+    starts[m] = n
+    size = 1
+    while size < SLOTS_PER_CELL * m:
+        size *= 2
+    table_keys = np.full(size, -1, dtype=np.int64)
+    table_cells = np.full(size, -1, dtype=np.int64)
+    for c in range(m):
+        s = _slot(cell_keys[c], size - 1)
+        while table_keys[s] >= 0:
+            s = (s + 1) & (size - 1)
+        table_keys[s] = cell_keys[c]
+        table_cells[s] = c
+    return items, starts[: m + 1], table_keys, table_cells, columns, x0, y0
+
+
+@njit(cache=True, nogil=True)
+def _find_cell(ix, iy, columns, table_keys, table_cells):  # type: ignore[no-untyped-def]
+    """The occupied cell at column ``ix``, row ``iy``, or -1."""
+    if ix < 0 or iy < 0 or iy >= columns:
+        return -1
+    key = ix * columns + iy
+    mask = table_keys.shape[0] - 1
+    s = _slot(key, mask)
+    while table_keys[s] >= 0:
+        if table_keys[s] == key:
+            return table_cells[s]
+        s = (s + 1) & mask
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _offer(idx, dist, p, q, d):  # type: ignore[no-untyped-def]
+    """Insert neighbour ``q`` at squared distance ``d`` into row ``p``'s sorted buffers."""
+    k = idx.shape[1]
+    if d >= dist[p, k - 1]:
+        return
+    at = k - 1
+    while at > 0 and dist[p, at - 1] > d:
+        dist[p, at] = dist[p, at - 1]
+        idx[p, at] = idx[p, at - 1]
+        at -= 1
+    dist[p, at] = d
+    idx[p, at] = q
+
+
+@njit(cache=True, nogil=True)
+def _scan_cell(xy, p, c, items, starts, idx, dist):  # type: ignore[no-untyped-def]
+    """Offer to ``p`` the points of occupied cell ``c``."""
+    px, py = xy[p, 0], xy[p, 1]
+    for e in range(starts[c], starts[c + 1]):
+        q = items[e]
+        if q != p:
+            dx = xy[q, 0] - px
+            dy = xy[q, 1] - py
+            _offer(idx, dist, p, q, dx * dx + dy * dy)
+
+
+@njit(cache=True, nogil=True)
+def nearest_within(xy, k, reach, cell):  # type: ignore[no-untyped-def]
+    """Each point's ``k`` nearest other points, among those within its own reach.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64, n >= 1
+    k : int, >= 1
+    reach : (n,) float64, each point's search radius
+    cell : float, > 0, the grid's cell size
+
+    Returns
+    -------
+    idx : (n, k) int64, neighbours by increasing distance, -1 past the last one
+    dist : (n, k) float64, their distances, inf past the last one
+    """
+    n = xy.shape[0]
+    idx = np.full((n, k), -1, dtype=np.int64)
+    dist = np.full((n, k), np.inf)
+    items, starts, table_keys, table_cells, columns, x0, y0 = hashed_grid(xy, cell)
+    for p in range(n):
+        i = np.int64((xy[p, 0] - x0) / cell)
+        j = np.int64((xy[p, 1] - y0) / cell)
+        reach2 = reach[p] * reach[p]
+        r = 0
+        while True:
+            for ii in range(i - r, i + r + 1):
+                step = 1 if ii == i - r or ii == i + r else max(2 * r, 1)
+                for jj in range(j - r, j + r + 1, step):
+                    c = _find_cell(ii, jj, columns, table_keys, table_cells)
+                    if c >= 0:
+                        _scan_cell(xy, p, c, items, starts, idx, dist)
+            # anything unscanned is farther than r cells from p
+            covered = r * cell
+            if dist[p, k - 1] <= covered * covered or covered >= reach[p]:
+                break
+            r += 1
+        for a in range(k):
+            if dist[p, a] > reach2:
+                idx[p, a] = -1
+                dist[p, a] = np.inf
+            else:
+                dist[p, a] = np.sqrt(dist[p, a])
+    return idx, dist
+
+
+@njit(cache=True, nogil=True)
+def spacing_floor(idx, dist):  # type: ignore[no-untyped-def]
+    """The upper quartile of the nearest-neighbour distances of a point and its neighbours.
+
+    Where samples are sparser than their stated spacing this measures them; at the
+    end of a curve the neighbours all lie on one side, so a gap does not count.
+
+    Returns
+    -------
+    (n,) float64, 0 where a point has no neighbour
+    """
+    n, k = idx.shape
+    floor = np.zeros(n)
+    values = np.empty(k + 1)
+    for p in range(n):
+        m = 0
+        if dist[p, 0] < np.inf:
+            values[m] = dist[p, 0]
+            m += 1
+        for a in range(k):
+            q = idx[p, a]
+            if q >= 0 and dist[q, 0] < np.inf:
+                values[m] = dist[q, 0]
+                m += 1
+        if m > 0:
+            floor[p] = _upper_quartile(values[:m])
+    return floor
+
+
+@njit(cache=True, nogil=True)
+def _upper_quartile(values):  # type: ignore[no-untyped-def]
+    """The upper quartile of a short array, which is sorted in place (insertion sort)."""
+    for a in range(1, values.shape[0]):
+        v = values[a]
+        b = a
+        while b > 0 and values[b - 1] > v:
+            values[b] = values[b - 1]
+            b -= 1
+        values[b] = v
+    return values[(3 * values.shape[0]) // 4]
+
+
+@njit(cache=True, nogil=True)
+def merge_labels(idx, dist, radius):  # type: ignore[no-untyped-def]
+    """Greedy clusters: each point not yet taken takes its free neighbours within its radius.
+
+    Returns
+    -------
+    labels : (n,) int64, cluster of each point, ``0 .. count-1`` in order of first point
+    count : int
+    """
+    n, k = idx.shape
+    labels = np.full(n, -1, dtype=np.int64)
+    count = 0
+    for p in range(n):
+        if labels[p] >= 0:
+            continue
+        labels[p] = count
+        for a in range(k):
+            q = idx[p, a]
+            if q < 0 or dist[p, a] > radius[p]:
+                break
+            if labels[q] < 0:
+                labels[q] = count
+        count += 1
+    return labels, count
+
+
+@njit(cache=True, nogil=True)
+def project_to_lines(xy, idx, dist, radius):  # type: ignore[no-untyped-def]
+    """Each point moved onto the line fitted to it and its neighbours within its radius.
+
+    A one-step moving-least-squares projection: the line through the neighbourhood's
+    centroid along its principal axis, weights ``exp(-(d / (radius / 2))^2)``. A point
+    with fewer than two neighbours stays.
+
+    Returns
+    -------
+    (n, 2) float64
+    """
+    n, k = idx.shape
+    out = xy.copy()
+    for p in range(n):
+        weight = 1.0
+        sx, sy = xy[p, 0], xy[p, 1]
+        count = 0
+        for a in range(k):
+            q = idx[p, a]
+            if q < 0 or dist[p, a] > radius[p]:
+                break
+            w = np.exp(-((2.0 * dist[p, a] / radius[p]) ** 2))
+            weight += w
+            sx += w * xy[q, 0]
+            sy += w * xy[q, 1]
+            count += 1
+        if count < 2:
+            continue
+        cx, cy = sx / weight, sy / weight
+        dx, dy = xy[p, 0] - cx, xy[p, 1] - cy
+        sxx, syy, sxy = dx * dx, dy * dy, dx * dy
+        for a in range(count):
+            q = idx[p, a]
+            w = np.exp(-((2.0 * dist[p, a] / radius[p]) ** 2))
+            ex, ey = xy[q, 0] - cx, xy[q, 1] - cy
+            sxx += w * ex * ex
+            syy += w * ey * ey
+            sxy += w * ex * ey
+        angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        nx, ny = -np.sin(angle), np.cos(angle)
+        offset = dx * nx + dy * ny
+        out[p, 0] = xy[p, 0] - offset * nx
+        out[p, 1] = xy[p, 1] - offset * ny
+    return out
+
+
+@njit(cache=True, nogil=True)
+def resorted(xy, idx):  # type: ignore[no-untyped-def]
+    """The distances of the same neighbours after the points moved, rows re-sorted.
+
+    Returns
+    -------
+    idx : (n, k) int64
+    dist : (n, k) float64, inf past the last neighbour
+    """
+    n, k = idx.shape
+    new_idx = np.full((n, k), -1, dtype=np.int64)
+    new_dist = np.full((n, k), np.inf)
+    for p in range(n):
+        for a in range(k):
+            q = idx[p, a]
+            if q < 0:
+                break
+            dx = xy[q, 0] - xy[p, 0]
+            dy = xy[q, 1] - xy[p, 1]
+            _offer(new_idx, new_dist, p, q, np.sqrt(dx * dx + dy * dy))
+    return new_idx, new_dist
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _opposite(xy, p, a, q):  # type: ignore[no-untyped-def]
+    """True when ``q`` lies in the open half-plane at ``p`` away from ``a`` (angle > 90°)."""
+    return _turns_back(xy, p, a, q, 0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _turns_back(xy, p, a, q, cos_limit):  # type: ignore[no-untyped-def]
+    """True when the angle at ``p`` between ``a - p`` and ``q - p`` has a cosine below the limit."""
+    ax, ay = xy[a, 0] - xy[p, 0], xy[a, 1] - xy[p, 1]
+    qx, qy = xy[q, 0] - xy[p, 0], xy[q, 1] - xy[p, 1]
+    dot = ax * qx + ay * qy
+    if cos_limit == 0.0:
+        return dot < 0.0
+    return dot < cos_limit * np.sqrt((ax * ax + ay * ay) * (qx * qx + qy * qy))
+
+
+@njit(cache=True, nogil=True)
+def crust_edges(xy, idx, dist, spacing, stretch):  # type: ignore[no-untyped-def]
+    """NN-crust edges: each point to its nearest neighbour and to its half-neighbour.
+
+    The half-neighbour of ``p`` is its nearest point ``s`` with the angle between
+    ``q - p`` and ``s - p`` above 90°, ``q`` the nearest neighbour. An edge longer
+    than ``stretch * max(spacing[p], spacing[s])`` is not made.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+    lengths : (e,) float64
+    """
+    n, k = idx.shape
+    edges = np.empty((2 * n, 2), dtype=np.int64)
+    lengths = np.empty(2 * n)
+    e = 0
+    for p in range(n):
+        q = idx[p, 0]
+        if q < 0:
+            continue
+        if dist[p, 0] <= stretch * max(spacing[p], spacing[q]):
+            edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, 0]
+            e += 1
+        for a in range(1, k):
+            s = idx[p, a]
+            if s < 0:
+                break
+            if _opposite(xy, p, q, s):
+                if dist[p, a] <= stretch * max(spacing[p], spacing[s]):
+                    edges[e, 0], edges[e, 1], lengths[e] = p, s, dist[p, a]
+                    e += 1
+                break
+    return edges[:e], lengths[:e]
+
+
+@njit(cache=True, nogil=True)
+def endpoint_edges(xy, idx, dist, spacing, stretch, adj, degree):  # type: ignore[no-untyped-def]
+    """Candidate edges between vertices of degree < 2 that are near each other.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+    lengths : (e,) float64
+    """
+    n, k = idx.shape
+    total = 0
+    for p in range(n):
+        if degree[p] < 2:
+            total += k
+    edges = np.empty((total, 2), dtype=np.int64)
+    lengths = np.empty(total)
+    e = 0
+    for p in range(n):
+        if degree[p] >= 2:
+            continue
+        for a in range(k):
+            q = idx[p, a]
+            if q < 0:
+                break
+            if degree[q] < 2 and dist[p, a] <= stretch * max(spacing[p], spacing[q]):
+                edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, a]
+                e += 1
+    return edges[:e], lengths[:e]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _may_join(xy, adj, degree, p, q, cos_limit):  # type: ignore[no-untyped-def]
+    """True when edge p-q keeps both degrees <= 2 and the angle at each end is wide enough.
+
+    At an end that has a neighbour ``a`` already, the angle between ``a`` and the
+    other end must have a cosine below ``cos_limit`` (0: more than 90°).
+    """
+    if p == q or degree[p] >= 2 or degree[q] >= 2:
+        return False
+    if degree[p] == 1 and (adj[p, 0] == q or not _turns_back(xy, p, adj[p, 0], q, cos_limit)):
+        return False
+    return not (degree[q] == 1 and not _turns_back(xy, q, adj[q, 0], p, cos_limit))
+
+
+@njit(cache=True, nogil=True)
+def join_shortest(xy, edges, lengths, adj, degree, cos_limit):  # type: ignore[no-untyped-def]
+    """Add edges shortest first, each only where ``_may_join`` allows (in place).
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+    edges : (e, 2) int64
+    lengths : (e,) float64
+    adj : (n, 2) int64, each vertex's neighbours (-1 when absent), updated
+    degree : (n,) int64, updated
+    cos_limit : float, see ``_may_join``
+    """
+    for e in np.argsort(lengths):
+        p, q = edges[e, 0], edges[e, 1]
+        if _may_join(xy, adj, degree, p, q, cos_limit):
+            adj[p, degree[p]] = q
+            degree[p] += 1
+            adj[q, degree[q]] = p
+            degree[q] += 1
+
+
+@njit(cache=True, nogil=True)
+def _walk(adj, first, visited, order, at):  # type: ignore[no-untyped-def]
+    """Follow the graph from ``first`` until an end or back at ``first``; returns the new ``at``."""
+    previous = -1
+    current = first
+    while current >= 0 and not visited[current]:
+        visited[current] = True
+        order[at] = current
+        at += 1
+        following = adj[current, 0]
+        if following == previous or following < 0 or visited[following]:
+            following = adj[current, 1]
+            if following >= 0 and visited[following]:
+                following = -1
+        previous, current = current, following
+    return at
+
+
+@njit(cache=True, nogil=True)
+def components(adj, degree):  # type: ignore[no-untyped-def]
+    """The paths and cycles of a graph of maximum degree 2, vertices in walking order.
+
+    Returns
+    -------
+    order : (n,) int64, the vertices, component after component
+    starts : (c + 1,) int64, component ``i`` is ``order[starts[i]:starts[i + 1]]``
+    closed : (c,) bool, True for cycles
+    """
+    n = adj.shape[0]
+    visited = np.zeros(n, dtype=np.bool_)
+    order = np.empty(n, dtype=np.int64)
+    starts = np.empty(n + 1, dtype=np.int64)
+    closed = np.empty(n, dtype=np.bool_)
+    at = 0
+    c = 0
+    for cycles in (False, True):
+        for p in range(n):
+            if visited[p] or (degree[p] == 2) != cycles:
+                continue
+            starts[c] = at
+            closed[c] = cycles
+            at = _walk(adj, p, visited, order, at)
+            c += 1
+    starts[c] = at
+    return order, starts[: c + 1], closed[:c]

@@ -1,0 +1,257 @@
+"""Rebuild a layer's section curves from its samples: NN-crust with degree repair."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from slicer_core import _crust_kernel
+from slicer_core.errors import ParameterError
+
+NEIGHBOURS = 8  # nearest samples considered per sample
+SEARCH = 3.0  # ... searched within this many times the longest edge (to measure the spacing)
+STRETCH = 2.5  # no edge longer than this many local spacings (the larger of its two ends)
+MERGE = 0.35  # samples closer than this many local spacings are averaged into one
+NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
+END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120°
+FIT = 1.5  # each sample is moved onto the line fitted within this many spacings
+SLIVER_WIDTH = 1.0  # a cycle thinner on average (2 area / perimeter) is a sliver
+OPEN_SURFACE = "open surface"
+SLIVER = "sliver"
+SELF_INTERSECTING = "self-intersecting"
+CROSSING = "crosses another ring"
+
+
+@dataclass(frozen=True)
+class Curves:
+    """The closed and open curves of one layer.
+
+    Attributes
+    ----------
+    rings : tuple of (m_i, 2) float64
+        Closed curves, simple, pairwise disjoint, counter-clockwise, the first vertex
+        not repeated at the end.
+    polylines : tuple of (m_j, 2) float64
+        Open curves along the data, m_j >= 2.
+    reasons : tuple of str
+        Why each polyline is open: ``"open surface"`` (the data ends), ``"sliver"``
+        (a cycle thinner than a spacing), ``"self-intersecting"`` or ``"crosses
+        another ring"`` (a cycle that is not a valid ring).
+    noise_loops : int
+        Tiny cycles (area of about a squared spacing) dropped as noise.
+    """
+
+    rings: tuple[NDArray[np.float64], ...]
+    polylines: tuple[NDArray[np.float64], ...]
+    reasons: tuple[str, ...]
+    noise_loops: int = 0
+
+
+def reconstruct_curves(
+    points: ArrayLike,
+    spacing: ArrayLike,
+    *,
+    stretch: float = STRETCH,
+    merge: float = MERGE,
+) -> Curves:
+    """Connect one layer's section samples into closed rings and open polylines.
+
+    Samples closer than ``merge`` local spacings are averaged first (duplicates and
+    noise clumps). Then NN-crust (Dey and Kumar 1999): each sample is joined to its
+    nearest neighbour and to its half-neighbour, the nearest sample more than 90°
+    away from that neighbour; edges are added shortest first, and only while both
+    ends keep degree <= 2 and the curve turns by less than 90° at each (the degree
+    repair). Ends left free are then joined to each other under the same rules. No
+    edge is longer than ``stretch`` local spacings (the larger of its two ends), so
+    missing data is never bridged: its ends stay ends of open polylines.
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+        The samples; rows that are not finite are ignored.
+    spacing : float or (n,) float64
+        Each sample's local spacing, > 0. It is raised where the samples themselves
+        are sparser (the upper quartile of nearest distances around a sample).
+    stretch : float
+        Longest edge, in local spacings.
+    merge : float
+        Merge radius, in local spacings.
+
+    Returns
+    -------
+    Curves
+        Rings counter-clockwise, simple and pairwise disjoint; cycles that are not
+        (or are slivers) are returned as polylines with a reason; noise loops dropped.
+
+    Raises
+    ------
+    ParameterError
+        When ``points`` is not (n, 2), or ``spacing`` is not positive and finite or
+        not of length n, or ``stretch`` or ``merge`` is not positive.
+    """
+    xy, local = _validated(points, spacing, stretch, merge)
+    if len(xy) < 2:
+        return Curves((), (), ())
+    xy, local = _merged(xy, local, merge, stretch)
+    idx, dist = _neighbours(xy, local, SEARCH * stretch, cell=stretch * float(np.median(local)))
+    local = np.maximum(local, _crust_kernel.spacing_floor(idx, dist))
+    xy = _crust_kernel.project_to_lines(xy, idx, dist, FIT * local)
+    idx, dist = _crust_kernel.resorted(xy, idx)
+    adj, degree = _graph(xy, local, idx, dist, stretch)
+    order, starts, closed = _crust_kernel.components(adj, degree)
+    return _curves(xy, local, order, starts, closed)
+
+
+def _validated(
+    points: ArrayLike, spacing: ArrayLike, stretch: float, merge: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The finite samples ``(n, 2)`` and their spacings ``(n,)``, or ParameterError."""
+    xy = np.asarray(points, dtype=np.float64)
+    if xy.size == 0:
+        xy = xy.reshape(0, 2)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ParameterError(f"points must be an (n, 2) array, got shape {xy.shape}")
+    local = np.asarray(spacing, dtype=np.float64)
+    if local.ndim == 0:
+        local = np.full(len(xy), float(local))
+    if local.shape != (len(xy),):
+        raise ParameterError(f"spacing must be a scalar or of shape ({len(xy)},)")
+    if not (np.isfinite(local).all() and (local > 0).all()):
+        raise ParameterError("spacing must be positive and finite")
+    if not (stretch > 0 and merge > 0):
+        raise ParameterError(f"stretch and merge must be positive, got {stretch}, {merge}")
+    keep = np.isfinite(xy).all(axis=1)
+    return np.ascontiguousarray(xy[keep]), np.ascontiguousarray(local[keep])
+
+
+def _neighbours(
+    xy: NDArray[np.float64], local: NDArray[np.float64], reach: float, *, cell: float
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Each sample's ``NEIGHBOURS`` nearest within ``reach`` of its spacing ``(n, k)``."""
+    idx: NDArray[np.int64]
+    dist: NDArray[np.float64]
+    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, reach * local, cell)
+    return idx, dist
+
+
+def _merged(
+    xy: NDArray[np.float64], local: NDArray[np.float64], merge: float, stretch: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Samples within ``merge`` spacings of a cluster's first one, averaged."""
+    idx, dist = _neighbours(xy, local, merge, cell=stretch * float(np.median(local)))
+    labels, count = _crust_kernel.merge_labels(idx, dist, merge * local)
+    members = np.bincount(labels, minlength=count).astype(np.float64)
+    centres = np.stack(
+        [np.bincount(labels, weights=xy[:, a], minlength=count) / members for a in (0, 1)],
+        axis=1,
+    )
+    spacings = np.bincount(labels, weights=local, minlength=count) / members
+    return np.ascontiguousarray(centres), spacings
+
+
+def _graph(
+    xy: NDArray[np.float64],
+    local: NDArray[np.float64],
+    idx: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    stretch: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The degree-2 graph: NN-crust edges first, then edges between free ends."""
+    adj = np.full((len(xy), 2), -1, dtype=np.int64)
+    degree = np.zeros(len(xy), dtype=np.int64)
+    edges, lengths = _crust_kernel.crust_edges(xy, idx, dist, local, stretch)
+    _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, 0.0)
+    edges, lengths = _crust_kernel.endpoint_edges(xy, idx, dist, local, stretch, adj, degree)
+    _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, END_COSINE)
+    return adj, degree
+
+
+def _curves(
+    xy: NDArray[np.float64],
+    local: NDArray[np.float64],
+    order: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    closed: NDArray[np.bool_],
+) -> Curves:
+    """Sort components into rings and polylines with their reasons."""
+    rings: list[NDArray[np.float64]] = []
+    opened: list[tuple[NDArray[np.float64], str]] = []
+    noise = 0
+    for c, is_cycle in enumerate(closed):
+        members = order[starts[c] : starts[c + 1]]
+        if len(members) < 2:
+            continue
+        vertices = xy[members]
+        if not is_cycle:
+            opened.append((vertices, OPEN_SURFACE))
+            continue
+        verdict = _cycle_verdict(vertices, float(np.median(local[members])))
+        if verdict is None:
+            rings.append(_counter_clockwise(vertices))
+        elif verdict == "noise":
+            noise += 1
+        else:
+            opened.append((_opened(vertices), verdict))
+    rings, demoted = _valid_rings(rings)
+    opened.extend(demoted)
+    return Curves(
+        tuple(rings),
+        tuple(p for p, _ in opened),
+        tuple(r for _, r in opened),
+        noise,
+    )
+
+
+def _cycle_verdict(vertices: NDArray[np.float64], spacing: float) -> str | None:
+    """None for a ring; ``"noise"`` for a tiny loop; else why the cycle is opened."""
+    area = abs(_signed_area(vertices))
+    if area < NOISE_AREA * spacing**2:
+        return "noise"
+    perimeter = float(np.hypot(*(np.roll(vertices, -1, axis=0) - vertices).T).sum())
+    if 2.0 * area / perimeter < SLIVER_WIDTH * spacing:
+        return SLIVER
+    return None
+
+
+def _signed_area(ring: NDArray[np.float64]) -> float:
+    """Shoelace area of an implicitly closed ring ``(m, 2)``, positive counter-clockwise."""
+    x = ring[:, 0] - ring[0, 0]
+    y = ring[:, 1] - ring[0, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _counter_clockwise(ring: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The ring ``(m, 2)``, reversed when clockwise."""
+    return ring if _signed_area(ring) > 0 else ring[::-1].copy()
+
+
+def _opened(ring: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A cycle ``(m, 2)`` as a polyline, cut at its longest edge."""
+    lengths = np.hypot(*(np.roll(ring, -1, axis=0) - ring).T)
+    return np.roll(ring, -(int(np.argmax(lengths)) + 1), axis=0)
+
+
+def _valid_rings(
+    rings: list[NDArray[np.float64]],
+) -> tuple[list[NDArray[np.float64]], list[tuple[NDArray[np.float64], str]]]:
+    """Rings that are simple and touch no other ring; the rest opened with a reason."""
+    if not rings:
+        return [], []
+    sizes = [len(ring) for ring in rings]
+    geometries = shapely.linearrings(
+        np.concatenate(rings), indices=np.repeat(np.arange(len(rings)), sizes)
+    )
+    simple = shapely.is_simple(geometries)
+    bad = {int(i): SELF_INTERSECTING for i in np.flatnonzero(~simple)}
+    good = np.flatnonzero(simple)
+    tree = shapely.STRtree([geometries[i] for i in good])
+    left, right = tree.query([geometries[i] for i in good], predicate="intersects")
+    for a, b in zip(left, right, strict=True):
+        if a != b:
+            bad[int(good[a])] = CROSSING
+    kept = [ring for i, ring in enumerate(rings) if i not in bad]
+    demoted = [(_opened(rings[i]), reason) for i, reason in sorted(bad.items())]
+    return kept, demoted
