@@ -99,6 +99,7 @@ def resolve_parameters(
         stop_distance=_or(parameters.stop_distance, STOP_DISTANCE_SPACINGS * s),
         point_spacing=s,
         section_band=band,
+        contour=parameters.contour,
     )
 
 

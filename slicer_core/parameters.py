@@ -10,6 +10,9 @@ from slicer_core.errors import ParameterError
 
 Method = Literal["compound", "vertical", "virtual-edge"]
 METHODS: tuple[str, ...] = get_args(Method)
+Contour = Literal["min-angle", "crust"]
+CONTOURS: tuple[str, ...] = get_args(Contour)
+DEFAULT_CONTOUR = "min-angle"
 DEFAULT_LAYERS = 40
 DEFAULT_MAX_LAYERS = 10_000
 
@@ -25,6 +28,9 @@ class SliceParameters:
     ----------
     method : {"compound", "vertical", "virtual-edge"}
         Projection: the paper's compounded projection, or one of its two baselines.
+    contour : {"min-angle", "crust"}
+        How a layer's projected points are connected: the paper's minimum-angle walk
+        per class (Algorithm 1, made robust), or curve reconstruction (NN-crust).
     layers : int or None
         Number of equal slabs between the lowest and highest point.
     layer_thickness : float or None
@@ -44,6 +50,7 @@ class SliceParameters:
     """
 
     method: str = "compound"
+    contour: str = DEFAULT_CONTOUR
     layers: int | None = None
     layer_thickness: float | None = None
     build_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
@@ -56,6 +63,10 @@ class SliceParameters:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ParameterError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.contour not in CONTOURS:
+            raise ParameterError(
+                f"contour must be one of {', '.join(CONTOURS)}, got {self.contour!r}"
+            )
         if self.layers is not None and self.layer_thickness is not None:
             raise ParameterError("give either layers or layer_thickness, not both")
         if self.layers is not None and (
@@ -101,6 +112,7 @@ class ResolvedParameters:
     neighbors: int
     stop_distance: float
     point_spacing: float
+    contour: str = DEFAULT_CONTOUR
     section_band: float = 0.0
     """Thickness of the band of points each section is taken from: the layer thickness,
     or more where layers are thinner than a few spacings (0.0 in results read from

@@ -16,6 +16,7 @@ from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import height_order, plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import group_max, merge_groups, project_points
+from slicer_core.quality import result_warnings
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.sections import layer_sections
 from slicer_core.spacing import point_spacing, spacing_profile
@@ -188,7 +189,12 @@ def _plan_layer(plan: SlicePlan, index: int) -> Layer:
 def assemble(parameters: ResolvedParameters, layers: Sequence[Layer]) -> SliceResult:
     """The result of a plan's layers (any order), as :func:`slice_point_cloud` gives it."""
     ordered = sorted(layers, key=lambda layer: layer.index)
-    return SliceResult(parameters=parameters, layers=tuple(ordered), metrics=_metrics(ordered))
+    return SliceResult(
+        parameters=parameters,
+        layers=tuple(ordered),
+        metrics=_metrics(ordered),
+        warnings=result_warnings(parameters, ordered),
+    )
 
 
 def _counting(progress: Progress, plan: SlicePlan) -> Callable[[int], None]:
@@ -215,7 +221,7 @@ def _slice_layer(
     params: ResolvedParameters,
 ) -> Layer:
     projected, on_edge, spacing = _projected_points(band, slab, height, local, params)
-    contours = layer_sections(projected, on_edge, spacing, params)
+    contours = layer_sections(projected, on_edge, spacing, params, support=band[:, :2])
     correlated = band[slab]
     return Layer(
         index, height, len(correlated), tuple(contours), _layer_error(correlated, contours)

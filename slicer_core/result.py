@@ -61,6 +61,16 @@ class Layer:
     contours: tuple[Contour, ...]
     error: LayerError
 
+    @property
+    def sections(self) -> int:
+        """Number of closed sections (outer rings and holes) of the layer."""
+        return sum(1 for contour in self.contours if contour.closed)
+
+    @property
+    def open_curves(self) -> int:
+        """Number of open curves (not printed as sections; each has a reason)."""
+        return len(self.contours) - self.sections
+
 
 @dataclass(frozen=True)
 class SliceMetrics:
@@ -80,3 +90,5 @@ class SliceResult:
     parameters: ResolvedParameters
     layers: tuple[Layer, ...]
     metrics: SliceMetrics
+    warnings: tuple[str, ...] = ()
+    """Plain-language doubts about the result (see ``slicer_core.quality``)."""

@@ -10,6 +10,7 @@ from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
 from slicer_core.classify import classify_points
 from slicer_core.contour import TracedRing, trace_contour, trace_hole
+from slicer_core.crust import reconstruct_curves
 from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour
 from slicer_core.topology import (
@@ -48,6 +49,19 @@ HOLE_DENSITY = 0.6
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
 PATCH_EDGE_SHARE = 0.1
+# A ring edge longer than this many class radii r closes the ring across missing data.
+CHORD_RADII = 1.5
+OPEN_SURFACE = "open surface"
+# Virtual-edge points along a section are a clumpy 1-D sample: crust is given this many
+# point spacings as their spacing (measured on horse.ply at t = 6 s / 0.3 s: mean IoU
+# 0.24 / 0.16 at 2, 0.89 / 0.92 at 4, 0.93 / 0.88 at 6; the walk gives 0.98 / 0.97).
+CRUST_SAMPLE_SPACINGS = 4.0
+# A walk whose rings are all thinner on average than this many spacings is checked
+# for an open curve (see _open_curves).
+STRIP_SPACINGS = 4.0
+# ... if the class spans at least this many class radii r.
+OPEN_EXTENT = 3.0
+COMPACT = 0.3
 _PATCH = "a filled patch (a surface lying in the slab), not a section of a wall"
 
 
@@ -56,6 +70,8 @@ def layer_sections(
     on_edge: NDArray[np.bool_],
     spacing: NDArray[np.float64] | None,
     params: ResolvedParameters,
+    *,
+    support: NDArray[np.float64] | None = None,
 ) -> tuple[Contour, ...]:
     """A layer's contours: closed sections forming a valid polygon set, then open curves.
 
@@ -76,28 +92,40 @@ def layer_sections(
     spacing : (k,) float64 or None
         Each point's local spacing (automatic r); None for a fixed r.
     params : ResolvedParameters
+    support : (m, 2) float64, optional
+        The xy of every point of the band (projected or not): where the data is. A
+        ring that closes across a long stretch with no such point is an open surface.
 
     Returns
     -------
     tuple of Contour
         Closed sections (outer counter-clockwise, holes clockwise), then open ones.
     """
+    if params.contour == "crust":
+        return _crust_sections(projected, spacing, params)
+    if len(projected) == 0:
+        return ()
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
-    if len(projected):
-        radii = None if spacing is None else cluster_radius(spacing, params.section_band)
-        labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
-        order = np.argsort(labels, kind="stable")
-        for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-            for members, traced in _trace_class(
-                projected, group, radii, on_edge, params, SPLIT_DEPTH
-            ):
-                if traced.closed:
-                    rings.append(traced.points)
-                    members_of.append(members)
-                else:
-                    open_contours.append(_open(traced.points, len(members), traced.reason))
+    radii = None if spacing is None else cluster_radius(spacing, params.section_band)
+    labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
+    order = np.argsort(labels, kind="stable")
+    for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+        parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
+        curves = _open_curves(projected, group, spacing, parts, params, support)
+        if curves:
+            open_contours.extend(curves)
+            continue
+        for members, traced in parts:
+            if traced.closed:
+                rings.append(traced.points)
+                members_of.append(members)
+            else:
+                open_contours.append(_open(traced.points, len(members), traced.reason))
+    rings, members_of = _without_chords(
+        rings, members_of, radii, params, projected if support is None else support, open_contours
+    )
     keep = _crossing(projected, rings, members_of, on_edge, params, open_contours)
     checked = valid_rings([rings[i] for i in keep])
     for i, reason in checked.dropped:
@@ -105,6 +133,106 @@ def layer_sections(
     contours = [
         Contour(_frozen(ring), True, hole, signed_area(ring), len(members_of[keep[i]]))
         for i, ring, hole in zip(checked.kept, checked.oriented, checked.holes, strict=True)
+    ]
+    return (*contours, *open_contours)
+
+
+def _open_curves(
+    projected: NDArray[np.float64],
+    group: NDArray[np.intp],
+    spacing: NDArray[np.float64] | None,
+    parts: list[tuple[NDArray[np.intp], TracedRing]],
+    params: ResolvedParameters,
+    support: NDArray[np.float64] | None,
+) -> list[Contour]:
+    """A class that is an open curve (a surface seen from one side), as open polylines.
+
+    The walk is judged only where it is doubtful: when none of its rings is wider on
+    average than ``STRIP_SPACINGS`` (a walk around an open curve makes no ring or a
+    thin one). The class's points are then rebuilt by crust, which never bridges a gap
+    of more than a few spacings; if crust finds no closed curve, the class is open
+    data and its polylines are returned (reason "open surface"). Otherwise ``[]``.
+    """
+    wide = STRIP_SPACINGS * params.point_spacing
+    for _, traced in parts:
+        if traced.closed and 2.0 * abs(signed_area(traced.points)) >= wide * ring_perimeter(
+            traced.points
+        ):
+            return []
+    reach = (
+        params.cluster_distance
+        if spacing is None
+        else float(cluster_radius(spacing[group], params.section_band).max())
+    )
+    if len(group) < 3 or _is_small_and_compact(projected[group], OPEN_EXTENT * reach):
+        return []
+    local = params.point_spacing if spacing is None else spacing[group]
+    curves = reconstruct_curves(projected[group], CRUST_SAMPLE_SPACINGS * local)
+    if curves.rings or not curves.polylines:
+        return []
+    # Crust may also break a closed curve where its samples thin out: then its free
+    # ends face each other across a short gap, which the walk was right to close.
+    ends = np.concatenate([line[[0, -1]] for line in curves.polylines])
+    gaps = np.hypot(*(ends[:, None, :] - ends[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gaps, np.inf)
+    # A short, nearly straight piece's own two ends are near each other without facing
+    # a gap: they count only where they lie closer than half the piece's extent.
+    for k, line in enumerate(curves.polylines):
+        extent = float(np.ptp(line, axis=0).max())
+        if gaps[2 * k, 2 * k + 1] > 0.5 * extent:
+            gaps[2 * k, 2 * k + 1] = gaps[2 * k + 1, 2 * k] = np.inf
+    if float(gaps.min()) < CHORD_RADII * reach:
+        return []
+    # ... or across a stretch where the band has points but no virtual edge (a nearly
+    # flat part of the surface): data, not a gap.
+    nearest = np.argmin(gaps, axis=1)
+    where = projected if support is None else support
+    facing = [(i, j) for i, j in enumerate(nearest.tolist()) if np.isfinite(gaps[i, j])]
+    if any(_longest_gap(ends[i], ends[j], where, reach) <= reach for i, j in facing):
+        return []
+    return [
+        _open(line, len(group), f"{OPEN_SURFACE}: {reason}" if reason != OPEN_SURFACE else reason)
+        for line, reason in zip(curves.polylines, curves.reasons, strict=True)
+    ]
+
+
+def _is_small_and_compact(points: NDArray[np.float64], extent: float) -> bool:
+    """True for a class ``(m, 2)`` narrower than ``extent`` and not elongated.
+
+    Such a class (the tip of an ear, a few spacings across) is too small to tell an
+    open curve from a closed one, and the walk's ring stands; a short piece of an open
+    curve is elongated (its points' spread across is under ``COMPACT`` of along).
+    """
+    if float(np.ptp(points, axis=0).max()) >= extent:
+        return False
+    spread = np.linalg.eigvalsh(np.cov(points.T))
+    return bool(spread[0] > COMPACT * COMPACT * spread[1])
+
+
+def _crust_sections(
+    projected: NDArray[np.float64],
+    spacing: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+) -> tuple[Contour, ...]:
+    """``contour="crust"``: the layer's curves rebuilt by NN-crust (``slicer_core.crust``).
+
+    Crust never bridges a gap of more than a few local spacings, so open data stays
+    open; its rings are then nested and validated as the walk's are.
+    """
+    local = CRUST_SAMPLE_SPACINGS * (params.point_spacing if spacing is None else spacing)
+    curves = reconstruct_curves(projected, local) if len(projected) else None
+    if curves is None:
+        return ()
+    open_contours = [
+        _open(line, len(line), reason)
+        for line, reason in zip(curves.polylines, curves.reasons, strict=True)
+    ]
+    checked = valid_rings(list(curves.rings))
+    for i, reason in checked.dropped:
+        open_contours.append(_open(curves.rings[i], len(curves.rings[i]), reason))
+    contours = [
+        Contour(_frozen(ring), True, hole, signed_area(ring), len(ring))
+        for ring, hole in zip(checked.oriented, checked.holes, strict=True)
     ]
     return (*contours, *open_contours)
 
@@ -132,6 +260,59 @@ def _crossing(
         else:
             keep.append(i)
     return keep
+
+
+def _without_chords(
+    rings: list[NDArray[np.float64]],
+    members_of: list[NDArray[np.intp]],
+    radii: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+    support: NDArray[np.float64],
+    open_contours: list[Contour],
+) -> tuple[list[NDArray[np.float64]], list[NDArray[np.intp]]]:
+    """The rings that close along their data; the others become open curves.
+
+    A ring edge longer than ``CHORD_RADII`` times its class's largest radius r along
+    which the band holds no point for more than r is a chord across missing data (a
+    one-sided scan closed across the side the scanner never saw). Where the band has
+    points under the edge (a nearly flat stretch of surface, whose points have no
+    virtual edge) the ring stands. A ring with such a chord is cut there and reported
+    as an open polyline along the points.
+    """
+    kept_rings, kept_members = [], []
+    for ring, members in zip(rings, members_of, strict=True):
+        reach = params.cluster_distance if radii is None else float(radii[members].max())
+        starts, ends = ring_edges(ring)
+        lengths = np.hypot(*(ends - starts).T)
+        gaps = np.zeros(len(lengths))
+        for i in np.flatnonzero(lengths > CHORD_RADII * reach):
+            gaps[i] = _longest_gap(starts[i], ends[i], support, reach)
+        longest = int(np.argmax(gaps))
+        if gaps[longest] > reach:
+            cut = np.roll(ring, -(longest + 1), axis=0)  # starts after the chord
+            reason = f"{OPEN_SURFACE}: closing it would cross a gap of {gaps[longest]:.3g}"
+            open_contours.append(_open(cut, len(members), reason))
+        else:
+            kept_rings.append(ring)
+            kept_members.append(members)
+    return kept_rings, kept_members
+
+
+def _longest_gap(
+    start: NDArray[np.float64], end: NDArray[np.float64], support: NDArray[np.float64], reach: float
+) -> float:
+    """Longest stretch of the segment ``start``-``end`` with no ``support`` point within
+    ``reach`` of it (measured along the segment)."""
+    direction = end - start
+    length = float(np.hypot(*direction))
+    if length == 0.0:
+        return 0.0
+    along = (support - start) @ direction / (length * length)
+    foot = start + np.clip(along, 0.0, 1.0)[:, None] * direction
+    near = np.hypot(*(support - foot).T) <= reach
+    covered = np.sort(np.clip(along[near], 0.0, 1.0))
+    stops = np.concatenate([[0.0], covered, [1.0]])
+    return float(np.diff(stops).max()) * length
 
 
 def _open(points: NDArray[np.float64], class_points: int, reason: str | None) -> Contour:
@@ -204,7 +385,11 @@ def _trace_class(
     smaller = radii.copy()
     smaller[members] *= SPLIT_FACTOR
     parts = _trace_subclasses(projected, members, smaller, on_edge, params, depth)
-    return parts if len(parts) > 1 else [(members, traced)]
+    # Splitting helps only where it finds a ring: an open curve (a one-sided scan)
+    # stays one open curve instead of a spray of fragments.
+    if len(parts) > 1 and any(ring.closed for _, ring in parts):
+        return parts
+    return [(members, traced)]
 
 
 def _trace_subclasses(

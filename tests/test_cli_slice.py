@@ -339,3 +339,21 @@ def test_console_slice_ends_fast_with_its_files_written_and_streams_flushed(
     assert len(result_from_json(out.read_text()).layers) == 3
     ET.fromstring(svg.read_text())  # whole, parseable
     assert not list(tmp_path.glob(".*.part"))
+
+
+def test_warnings_are_printed_one_line_each_on_stderr(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A one-sided scan (an open half cylinder) has no closed section: the user is told.
+    rng = np.random.default_rng(8)
+    angle, z = rng.uniform(0.0, np.pi, 4000), rng.uniform(0.0, 1.0, 4000)
+    path = tmp_path / "half.npy"
+    np.save(path, np.column_stack([np.cos(angle), np.sin(angle), z]))
+    output = tmp_path / "r.json"
+    code, err = run_cli(capsys, "slice", str(path), "-o", str(output), "--layers", "8")
+    assert code == 0
+    warnings = [line for line in err.splitlines() if line.startswith("slicer: warning: ")]
+    document = json.loads(output.read_text())
+    assert warnings and len(warnings) == min(5, len(document["warnings"]))
+    assert any("no layer has a closed section" in line for line in warnings)
+    assert all(layer["quality"]["sections"] == 0 for layer in document["layers"])

@@ -19,6 +19,9 @@ class JobCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     method: Literal["compound", "vertical", "virtual-edge"] = "compound"
+    contour: Literal["min-angle", "crust"] = Field(
+        "min-angle", description="How a layer's points are connected (min-angle: Algorithm 1)."
+    )
     layers: int | None = Field(None, ge=1, description="Number of equal slabs.")
     layer_thickness: float | None = Field(None, gt=0, description="Slab thickness 2δ.")
     build_direction: tuple[float, float, float] = Field(

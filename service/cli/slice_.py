@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from slicer_core.io.detect import FORMATS
-from slicer_core.parameters import METHODS, SliceParameters
+from slicer_core.parameters import CONTOURS, DEFAULT_CONTOUR, METHODS, SliceParameters
 
 _BAR_WIDTH = 30
+_MAX_WARNINGS = 5  # warnings printed on stderr; the result JSON holds them all
 _PLAIN_STEPS = 4  # without a terminal, print the bar at 0, 25, 50, 75 and 100 %
 
 
@@ -42,6 +43,12 @@ def add_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--method", choices=METHODS, default="compound", help="projection (default: compound)"
+    )
+    parser.add_argument(
+        "--contour",
+        choices=CONTOURS,
+        default=DEFAULT_CONTOUR,
+        help=f"how a layer's points are connected (default: {DEFAULT_CONTOUR})",
     )
     parser.add_argument("--column-radius", type=float, metavar="R", help="R-column radius R")
     parser.add_argument(
@@ -116,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
         write_atomically(path, text)
 
     if not args.quiet:
+        print_warnings(result.warnings, stderr)
         metrics = result.metrics
         error = "n/a" if not math.isfinite(metrics.mean_error) else f"{metrics.mean_error:.4g}"
         written = ", ".join(str(path) for path in texts)
@@ -125,6 +133,14 @@ def run(args: argparse.Namespace) -> int:
             file=stderr,
         )
     return 0
+
+
+def print_warnings(warnings: tuple[str, ...], stream: TextIO) -> None:
+    """Each warning as one ``slicer: warning: ...`` line, at most ``_MAX_WARNINGS``."""
+    for warning in warnings[:_MAX_WARNINGS]:
+        print(f"slicer: warning: {warning}", file=stream)
+    if len(warnings) > _MAX_WARNINGS:
+        print(f"slicer: ... and {len(warnings) - _MAX_WARNINGS} more warnings", file=stream)
 
 
 class ProgressBar:
@@ -209,7 +225,7 @@ def write_atomically(path: Path, text: str) -> None:
 
 def _parameters(args: argparse.Namespace) -> SliceParameters:
     """The slicing parameters asked for; raises ParameterError on an invalid value."""
-    options: dict[str, Any] = {"method": args.method}
+    options: dict[str, Any] = {"method": args.method, "contour": args.contour}
     for name in (
         "layers",
         "layer_thickness",

@@ -87,6 +87,7 @@ def result_to_dict(
             "unscored_layers": int(metrics.unscored_layers),
             "seconds": {} if seconds is None else {k: _optional(v) for k, v in seconds.items()},
         },
+        "warnings": [str(warning) for warning in result.warnings],
     }
 
 
@@ -168,7 +169,12 @@ def _layer(layer: Layer, where: str) -> dict[str, Any]:
             for j, (contour, ring) in enumerate(zip(layer.contours, rings, strict=True))
         ],
         "error": {"mean": _optional(layer.error.mean), "sum": _optional(layer.error.sum)},
+        "quality": _quality(layer),
     }
+
+
+def _quality(layer: Layer) -> dict[str, int]:
+    return {"sections": int(layer.sections), "open_curves": int(layer.open_curves)}
 
 
 def _contour(contour: Contour, ring: NDArray[np.float64], where: str) -> dict[str, Any]:
@@ -249,7 +255,7 @@ def _layer_texts(layers: Sequence[Layer]) -> list[str]:
         error = layer.error
         ends.append(
             f'], "error": {{"mean": {_optional_text(error.mean)}, '
-            f'"sum": {_optional_text(error.sum)}}}}}'
+            f'"sum": {_optional_text(error.sum)}}}, "quality": {_dumps(_quality(layer))}}}'
         )
         rings += layer_rings
     points = iter(_ring_texts(rings))

@@ -93,7 +93,17 @@ def result_from_dict(data: Any) -> SliceResult:
         parameters=_parameters(_mapping(_key(root, "parameters", "document"), "parameters")),
         layers=tuple(_layer(item, f"layers[{i}]") for i, item in enumerate(layers)),
         metrics=_metrics(_mapping(_key(root, "metrics", "document"), "metrics")),
+        warnings=_warnings(root.get("warnings", [])),
     )
+
+
+def _warnings(item: Any) -> tuple[str, ...]:
+    """The ``warnings`` list (absent in documents written before it existed)."""
+    warnings = _list(item, "warnings")
+    for i, warning in enumerate(warnings):
+        if not isinstance(warning, str):
+            _fail(f"warnings[{i}]", "must be a string", warning)
+    return tuple(warnings)
 
 
 def _parameters(data: Mapping[str, Any]) -> ResolvedParameters:

@@ -72,7 +72,7 @@ def assert_same_result(a: SliceResult, b: SliceResult) -> None:
 
 def test_document_has_exactly_the_design_keys() -> None:
     data = result_to_dict(sample_result(), source=SOURCE, seconds={"read": 0.5, "slice": 1.25})
-    assert list(data) == ["schema", "source", "parameters", "layers", "metrics"]
+    assert list(data) == ["schema", "source", "parameters", "layers", "metrics", "warnings"]
     assert data["schema"] == "slicer-result/1"
     assert data["source"] == SOURCE
     assert list(data["parameters"])[:8] == DESIGN_PARAMETERS  # fields added later may follow
@@ -95,8 +95,13 @@ def test_document_has_exactly_the_design_keys() -> None:
         "seconds": {"read": 0.5, "slice": 1.25},
     }
     first = data["layers"][0]
-    assert set(first) == {"index", "z", "points", "contours", "error"}
+    assert set(first) == {"index", "z", "points", "contours", "error", "quality"}
     assert (first["index"], first["z"], first["points"]) == (0, 0.25, 120)
+    closed = sum(c["closed"] for c in first["contours"])
+    assert first["quality"] == {
+        "sections": closed,
+        "open_curves": len(first["contours"]) - closed,
+    }
     assert first["error"] == {"mean": 0.0125, "sum": 1.5}
     assert first["contours"][0] == {
         "points": OUTER.tolist(),

@@ -167,7 +167,7 @@ def test_reference_writer_is_what_result_to_json_wrote_before() -> None:
         '\n    {"index": 0, "z": 0.25, "points": 120, "contours": [{"points": [[0.0, 0.0]' in text
     )
     assert '"reason": "no candidate within K neighbours after 3 steps"}' in text
-    assert text.endswith('"unscored_layers": 1, "seconds": {}}\n}\n')
+    assert text.endswith('"unscored_layers": 1, "seconds": {}},\n  "warnings": []\n}\n')
 
 
 @pytest.mark.parametrize("make", [sample_result, awkward_result], ids=["sample", "awkward"])

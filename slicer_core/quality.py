@@ -1,0 +1,63 @@
+"""Say when unsure: a result's warnings, from its layers and the parameters it used."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from slicer_core.parameters import ResolvedParameters
+from slicer_core.result import Layer
+
+# Layers thinner than this many spacings get a warning: the points of one layer say
+# little, and neighbouring layers are cut from nearly the same band of points.
+THIN_LAYER_SPACINGS = 0.1
+# A reason naming why a ring was demoted to keep the layer a valid polygon set.
+INVALID_REASONS = ("crosses itself", "crosses or touches", "invalid polygon set")
+
+
+def result_warnings(parameters: ResolvedParameters, layers: Sequence[Layer]) -> tuple[str, ...]:
+    """Plain-language warnings about a result, most important first.
+
+    Parameters
+    ----------
+    parameters : ResolvedParameters
+    layers : sequence of Layer
+
+    Returns
+    -------
+    tuple of str
+        One sentence each; empty when nothing looks doubtful.
+    """
+    warnings: list[str] = []
+    total = len(layers)
+    with_points = [layer for layer in layers if layer.points or layer.contours]
+    closed = [layer for layer in layers if layer.sections]
+    if with_points and not closed:
+        warnings.append(
+            "no layer has a closed section: is this a surface scan (one side only), "
+            "terrain, or a mesh's vertices?"
+        )
+    opened = sum(1 for layer in layers if layer.open_curves)
+    if opened:
+        warnings.append(f"{opened} of {total} layers have open curves (not printed as sections)")
+    invalid = sum(
+        1
+        for layer in layers
+        for contour in layer.contours
+        if contour.reason and any(word in contour.reason for word in INVALID_REASONS)
+    )
+    if invalid:
+        warnings.append(
+            f"{invalid} rings were not made sections because they cross or touch another "
+            "ring (kept as open curves)"
+        )
+    s, t = parameters.point_spacing, parameters.layer_thickness
+    if 0 < t < THIN_LAYER_SPACINGS * s:
+        warnings.append(
+            f"layers are thinner than {THIN_LAYER_SPACINGS:g} point spacing (t = {t:.4g}, "
+            f"s = {s:.4g}): each section comes from a band of {parameters.section_band:.4g}, "
+            "so neighbouring layers share their points"
+        )
+    unscored = sum(1 for layer in layers if layer.error.sum is None)
+    if unscored:
+        warnings.append(f"{unscored} layers have points but no contour to score them against")
+    return tuple(warnings)
