@@ -29,8 +29,9 @@ def hashed_grid(xy, cell):  # type: ignore[no-untyped-def]
     -------
     items : (n,) int64, point indices, cell after cell
     starts : (m + 1,) int64, occupied cell ``c`` holds ``items[starts[c]:starts[c + 1]]``
+    cell_keys : (m,) int64, occupied cell ``c``'s key ``ix * columns + iy``
     table_keys, table_cells : (size,) int64, open-addressing table key -> cell (-1 free)
-    columns : int, cell key = ``ix * columns + iy``
+    columns : int
     x0, y0 : float, the grid's origin
     """
     n = xy.shape[0]
@@ -61,7 +62,7 @@ def hashed_grid(xy, cell):  # type: ignore[no-untyped-def]
             s = (s + 1) & (size - 1)
         table_keys[s] = cell_keys[c]
         table_cells[s] = c
-    return items, starts[: m + 1], table_keys, table_cells, columns, x0, y0
+    return items, starts[: m + 1], cell_keys[:m], table_keys, table_cells, columns, x0, y0
 
 
 @njit(cache=True, nogil=True)
@@ -79,9 +80,9 @@ def _find_cell(ix, iy, columns, table_keys, table_cells):  # type: ignore[no-unt
     return -1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _offer(idx, dist, p, q, d):  # type: ignore[no-untyped-def]
-    """Insert neighbour ``q`` at squared distance ``d`` into row ``p``'s sorted buffers."""
+    """Insert neighbour ``q`` at (squared) distance ``d`` into row ``p``'s sorted buffers."""
     k = idx.shape[1]
     if d >= dist[p, k - 1]:
         return
@@ -94,28 +95,37 @@ def _offer(idx, dist, p, q, d):  # type: ignore[no-untyped-def]
     idx[p, at] = q
 
 
-@njit(cache=True, nogil=True)
-def _scan_cell(xy, p, c, items, starts, idx, dist):  # type: ignore[no-untyped-def]
-    """Offer to ``p`` the points of occupied cell ``c``."""
-    px, py = xy[p, 0], xy[p, 1]
-    for e in range(starts[c], starts[c + 1]):
-        q = items[e]
-        if q != p:
-            dx = xy[q, 0] - px
-            dy = xy[q, 1] - py
-            _offer(idx, dist, p, q, dx * dx + dy * dy)
+@njit(cache=True, nogil=True, inline="always")
+def _offer_cell(xy, a, b, items, first, last, reach, wanted, idx, dist):  # type: ignore[no-untyped-def]
+    """Offer the wanted points of ``items[first:last]`` to each of ``items[a:b]`` in reach."""
+    for f in range(first, last):
+        q = items[f]
+        if not wanted[q]:
+            continue
+        qx, qy = xy[q, 0], xy[q, 1]
+        for e in range(a, b):
+            p = items[e]
+            dx = qx - xy[p, 0]
+            dy = qy - xy[p, 1]
+            d = dx * dx + dy * dy
+            if d <= reach[p] * reach[p] and q != p:
+                _offer(idx, dist, p, q, d)
 
 
 @njit(cache=True, nogil=True)
-def nearest_within(xy, k, reach, cell):  # type: ignore[no-untyped-def]
-    """Each point's ``k`` nearest other points, among those within its own reach.
+def nearest_within(xy, k, reach, cell, wanted):  # type: ignore[no-untyped-def]
+    """Each point's ``k`` nearest other wanted points, among those within its own reach.
+
+    Cell after occupied cell: the points of one cell share the look-up of the cells
+    around it. A point of reach 0 is not searched.
 
     Parameters
     ----------
     xy : (n, 2) float64, n >= 1
     k : int, >= 1
-    reach : (n,) float64, each point's search radius
-    cell : float, > 0, the grid's cell size
+    reach : (n,) float64, each point's search radius, >= 0
+    cell : float, > 0, the grid's cell size (about the typical reach)
+    wanted : (n,) bool, the points that may be neighbours
 
     Returns
     -------
@@ -125,65 +135,92 @@ def nearest_within(xy, k, reach, cell):  # type: ignore[no-untyped-def]
     n = xy.shape[0]
     idx = np.full((n, k), -1, dtype=np.int64)
     dist = np.full((n, k), np.inf)
-    items, starts, table_keys, table_cells, columns, x0, y0 = hashed_grid(xy, cell)
+    items, starts, cell_keys, table_keys, table_cells, columns, _, _ = hashed_grid(xy, cell)
+    for c in range(cell_keys.shape[0]):
+        a, b = starts[c], starts[c + 1]
+        widest = 0.0
+        for e in range(a, b):
+            widest = max(widest, reach[items[e]])
+        if widest <= 0.0:
+            continue
+        # a point within reach lies at most this many cells away (any place in the cell)
+        rings = np.int64(np.ceil(widest / cell))
+        ix, iy = cell_keys[c] // columns, cell_keys[c] % columns
+        for ii in range(ix - rings, ix + rings + 1):
+            for jj in range(iy - rings, iy + rings + 1):
+                other = _find_cell(ii, jj, columns, table_keys, table_cells)
+                if other >= 0:
+                    _offer_cell(
+                        xy, a, b, items, starts[other], starts[other + 1], reach, wanted, idx, dist
+                    )
     for p in range(n):
-        i = np.int64((xy[p, 0] - x0) / cell)
-        j = np.int64((xy[p, 1] - y0) / cell)
-        reach2 = reach[p] * reach[p]
-        r = 0
-        while True:
-            for ii in range(i - r, i + r + 1):
-                step = 1 if ii == i - r or ii == i + r else max(2 * r, 1)
-                for jj in range(j - r, j + r + 1, step):
-                    c = _find_cell(ii, jj, columns, table_keys, table_cells)
-                    if c >= 0:
-                        _scan_cell(xy, p, c, items, starts, idx, dist)
-            # anything unscanned is farther than r cells from p
-            covered = r * cell
-            if dist[p, k - 1] <= covered * covered or covered >= reach[p]:
-                break
-            r += 1
         for a in range(k):
-            if dist[p, a] > reach2:
-                idx[p, a] = -1
-                dist[p, a] = np.inf
-            else:
-                dist[p, a] = np.sqrt(dist[p, a])
+            dist[p, a] = np.sqrt(dist[p, a])
     return idx, dist
 
 
-@njit(cache=True, nogil=True)
-def spacing_floor(idx, dist):  # type: ignore[no-untyped-def]
-    """The upper quartile of the nearest-neighbour distances of a point and its neighbours.
+@njit(cache=True, nogil=True, inline="always")
+def _mean_gap(idx, dist, p, nearest):  # type: ignore[no-untyped-def]
+    """The mean gap between samples along a curve through ``p``, from its neighbours.
 
-    Where samples are sparser than their stated spacing this measures them; at the
-    end of a curve the neighbours all lie on one side, so a gap does not count.
+    The ``m``-th nearest of samples ``g`` apart along a curve lies about ``m g / 2``
+    away (m even: as many on each side), for regular and for random (Poisson) gaps
+    alike (at the end of a curve twice as far); with one neighbour its distance,
+    with none ``nearest[p]``.
+    """
+    m = 0
+    while m < idx.shape[1] and idx[p, m] >= 0:
+        m += 1
+    if m == 0:
+        return nearest[p]
+    if m == 1:
+        return dist[p, 0]
+    m -= m % 2
+    return 2.0 * dist[p, m - 1] / m
+
+
+@njit(cache=True, nogil=True)
+def spacing_floor(idx, dist, nearest):  # type: ignore[no-untyped-def]
+    """The median over a sample and its neighbours of their mean gaps (see ``_mean_gap``).
+
+    Where samples are sparser than their stated spacing this measures them. At the
+    end of a curve the neighbours all lie on one side, which doubles the end's own
+    estimate but hardly the median.
+
+    Parameters
+    ----------
+    idx : (n, k) int64, neighbours by distance (-1 past the last one)
+    dist : (n, k) float64, their distances
+    nearest : (n,) float64, the nearest distance of samples without a neighbour (inf: none)
 
     Returns
     -------
-    (n,) float64, 0 where a point has no neighbour
+    (n,) float64, 0 where nothing is known
     """
     n, k = idx.shape
+    gaps = np.empty(n)
+    for p in range(n):
+        gaps[p] = _mean_gap(idx, dist, p, nearest)
     floor = np.zeros(n)
     values = np.empty(k + 1)
     for p in range(n):
         m = 0
-        if dist[p, 0] < np.inf:
-            values[m] = dist[p, 0]
+        if gaps[p] < np.inf:
+            values[m] = gaps[p]
             m += 1
         for a in range(k):
             q = idx[p, a]
-            if q >= 0 and dist[q, 0] < np.inf:
-                values[m] = dist[q, 0]
+            if q >= 0 and gaps[q] < np.inf:
+                values[m] = gaps[q]
                 m += 1
         if m > 0:
-            floor[p] = _upper_quartile(values[:m])
+            floor[p] = _median(values[:m])
     return floor
 
 
 @njit(cache=True, nogil=True)
-def _upper_quartile(values):  # type: ignore[no-untyped-def]
-    """The upper quartile of a short array, which is sorted in place (insertion sort)."""
+def _median(values):  # type: ignore[no-untyped-def]
+    """The upper median of a short array, which is sorted in place (insertion sort)."""
     for a in range(1, values.shape[0]):
         v = values[a]
         b = a
@@ -191,7 +228,7 @@ def _upper_quartile(values):  # type: ignore[no-untyped-def]
             values[b] = values[b - 1]
             b -= 1
         values[b] = v
-    return values[(3 * values.shape[0]) // 4]
+    return values[values.shape[0] // 2]
 
 
 @njit(cache=True, nogil=True)
@@ -220,13 +257,20 @@ def merge_labels(idx, dist, radius):  # type: ignore[no-untyped-def]
     return labels, count
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _biweight(d, radius):  # type: ignore[no-untyped-def]
+    """Tukey's biweight ``(1 - (d / radius)^2)^2``, 0 beyond the radius."""
+    u = 1.0 - (d / radius) ** 2
+    return u * u if u > 0.0 else 0.0
+
+
 @njit(cache=True, nogil=True)
 def project_to_lines(xy, idx, dist, radius):  # type: ignore[no-untyped-def]
     """Each point moved onto the line fitted to it and its neighbours within its radius.
 
-    A one-step moving-least-squares projection: the line through the neighbourhood's
-    centroid along its principal axis, weights ``exp(-(d / (radius / 2))^2)``. A point
-    with fewer than two neighbours stays.
+    A one-step moving-least-squares projection: the line through the weighted
+    centroid along the principal axis of the weighted scatter (biweight of the
+    distance). A point with fewer than two neighbours within its radius stays.
 
     Returns
     -------
@@ -234,31 +278,31 @@ def project_to_lines(xy, idx, dist, radius):  # type: ignore[no-untyped-def]
     """
     n, k = idx.shape
     out = xy.copy()
+    weights = np.empty(k)
     for p in range(n):
-        weight = 1.0
+        total = 1.0
         sx, sy = xy[p, 0], xy[p, 1]
         count = 0
         for a in range(k):
             q = idx[p, a]
-            if q < 0 or dist[p, a] > radius[p]:
+            if q < 0 or dist[p, a] >= radius[p]:
                 break
-            w = np.exp(-((2.0 * dist[p, a] / radius[p]) ** 2))
-            weight += w
-            sx += w * xy[q, 0]
-            sy += w * xy[q, 1]
+            weights[a] = _biweight(dist[p, a], radius[p])
+            total += weights[a]
+            sx += weights[a] * xy[q, 0]
+            sy += weights[a] * xy[q, 1]
             count += 1
         if count < 2:
             continue
-        cx, cy = sx / weight, sy / weight
+        cx, cy = sx / total, sy / total
         dx, dy = xy[p, 0] - cx, xy[p, 1] - cy
         sxx, syy, sxy = dx * dx, dy * dy, dx * dy
         for a in range(count):
             q = idx[p, a]
-            w = np.exp(-((2.0 * dist[p, a] / radius[p]) ** 2))
             ex, ey = xy[q, 0] - cx, xy[q, 1] - cy
-            sxx += w * ex * ex
-            syy += w * ey * ey
-            sxy += w * ex * ey
+            sxx += weights[a] * ex * ex
+            syy += weights[a] * ey * ey
+            sxy += weights[a] * ex * ey
         angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
         nx, ny = -np.sin(angle), np.cos(angle)
         offset = dx * nx + dy * ny
@@ -368,6 +412,92 @@ def endpoint_edges(xy, idx, dist, spacing, stretch, adj, degree):  # type: ignor
             if q < 0:
                 break
             if degree[q] < 2 and dist[p, a] <= stretch * max(spacing[p], spacing[q]):
+                edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, a]
+                e += 1
+    return edges[:e], lengths[:e]
+
+
+@njit(cache=True, nogil=True)
+def headings(xy, adj, degree, reach, steps):  # type: ignore[no-untyped-def]
+    """Which way each end of a path points: from a vertex a little behind it, to it.
+
+    The vertex behind is ``steps`` edges back along the path, or the first one at
+    least ``reach`` away, whichever comes first. A path too short for either has no
+    heading (its direction says little).
+
+    Returns
+    -------
+    (n, 2) float64, unit vectors; 0 where there is no heading (and at degree 0 or 2)
+    """
+    n = xy.shape[0]
+    out = np.zeros((n, 2))
+    for p in range(n):
+        if degree[p] != 1:
+            continue
+        previous, current = p, adj[p, 0]
+        taken = 1
+        while taken < steps:
+            dx, dy = xy[current, 0] - xy[p, 0], xy[current, 1] - xy[p, 1]
+            if dx * dx + dy * dy >= reach[p] * reach[p]:
+                break
+            if degree[current] != 2:
+                taken = 0  # the path ended first
+                break
+            following = adj[current, 0] if adj[current, 0] != previous else adj[current, 1]
+            previous, current = current, following
+            taken += 1
+        if taken == 0:
+            continue
+        dx, dy = xy[p, 0] - xy[current, 0], xy[p, 1] - xy[current, 1]
+        norm = np.sqrt(dx * dx + dy * dy)
+        if norm > 0.0:
+            out[p, 0], out[p, 1] = dx / norm, dy / norm
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _ahead(xy, p, q, heading, cos_align):  # type: ignore[no-untyped-def]
+    """True when ``q`` lies within the cone about ``p``'s heading (any point, without one)."""
+    hx, hy = heading[p, 0], heading[p, 1]
+    if hx == 0.0 and hy == 0.0:
+        return True
+    dx, dy = xy[q, 0] - xy[p, 0], xy[q, 1] - xy[p, 1]
+    return hx * dx + hy * dy >= cos_align * np.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True, nogil=True)
+def far_edges(xy, idx, dist, spacing, stretch, mutual_stretch, degree, heading, cos_align):  # type: ignore[no-untyped-def]
+    """Candidate edges between free vertices across a wider gap.
+
+    An edge ``p-q`` between vertices of degree < 2 (``idx`` lists only such) at most
+    ``stretch * max(spacing[p], spacing[q])`` long is a candidate when it continues
+    the heading of each end (within the cone of cosine ``cos_align``; an end without
+    a heading accepts any); one at most ``mutual_stretch`` spacings long also when
+    ``p`` and ``q`` are each other's nearest.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+    lengths : (e,) float64
+    """
+    n, k = idx.shape
+    edges = np.empty((n * k, 2), dtype=np.int64)
+    lengths = np.empty(n * k)
+    e = 0
+    for p in range(n):
+        if degree[p] >= 2:
+            continue
+        for a in range(k):
+            q = idx[p, a]
+            if q < 0:
+                break
+            wider = max(spacing[p], spacing[q])
+            if dist[p, a] > stretch * wider:
+                continue
+            mutual = a == 0 and idx[q, 0] == p and dist[p, a] <= mutual_stretch * wider
+            if mutual or (
+                _ahead(xy, p, q, heading, cos_align) and _ahead(xy, q, p, heading, cos_align)
+            ):
                 edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, a]
                 e += 1
     return edges[:e], lengths[:e]

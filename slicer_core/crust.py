@@ -12,12 +12,19 @@ from slicer_core import _crust_kernel
 from slicer_core.errors import ParameterError
 
 NEIGHBOURS = 8  # nearest samples considered per sample
-SEARCH = 3.0  # ... searched within this many times the longest edge (to measure the spacing)
-STRETCH = 2.5  # no edge longer than this many local spacings (the larger of its two ends)
+SEARCH = 3.0  # a sample alone within STRETCH looks this many times farther (to measure it)
 MERGE = 0.35  # samples closer than this many local spacings are averaged into one
-NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
-END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120°
 FIT = 1.5  # each sample is moved onto the line fitted within this many spacings
+STRETCH = 2.5  # no edge longer than this many local spacings (the larger of its two ends)
+END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120° ...
+LONG = 3.2  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
+ALIGN_COSINE = float(np.cos(np.deg2rad(30.0)))  # ... within this angle of each ...
+MUTUAL = 1.8  # ... or (this many times STRETCH) between ends that are each other's nearest
+FAR_COSINE = -0.3  # ... turning by less than about 70° at each end
+FAR_ROUNDS = 3  # rounds of wide-gap edges (each may leave two ends each other's nearest)
+HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at most) ...
+HEADING_REACH = 1.2  # ... or from the first vertex this many (times STRETCH) away
+NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
 SLIVER_WIDTH = 1.0  # a cycle thinner on average (2 area / perimeter) is a sliver
 OPEN_SURFACE = "open surface"
 SLIVER = "sliver"
@@ -59,24 +66,33 @@ def reconstruct_curves(
 ) -> Curves:
     """Connect one layer's section samples into closed rings and open polylines.
 
-    Samples closer than ``merge`` local spacings are averaged first (duplicates and
-    noise clumps). Then NN-crust (Dey and Kumar 1999): each sample is joined to its
-    nearest neighbour and to its half-neighbour, the nearest sample more than 90°
-    away from that neighbour; edges are added shortest first, and only while both
-    ends keep degree <= 2 and the curve turns by less than 90° at each (the degree
-    repair). Ends left free are then joined to each other under the same rules. No
-    edge is longer than ``stretch`` local spacings (the larger of its two ends), so
-    missing data is never bridged: its ends stay ends of open polylines.
+    1. Samples closer than ``merge`` local spacings are averaged (duplicates,
+       clumps), then each is moved onto the line fitted to its neighbours (a
+       one-step moving-least-squares projection, against noise).
+    2. NN-crust (Dey and Kumar 1999): each sample is joined to its nearest
+       neighbour and to its half-neighbour, the nearest sample more than 90° away
+       from that neighbour. Edges are added shortest first, and only while both ends
+       keep degree <= 2 and the curve turns by less than 90° at each (the degree
+       repair, so that the graph is paths and cycles).
+    3. Ends left free are joined to near free vertices, turning by less than 120°.
+    4. Wider gaps, which irregular samples (virtual-edge intersections come in
+       clumps and gaps) leave often: an edge up to ``LONG * stretch`` spacings is
+       made where it continues the heading of both ends, or up to ``MUTUAL *
+       stretch`` between two ends that are each other's nearest free vertex.
+
+    No other edge is longer than ``stretch`` local spacings (the larger of its two
+    ends), so missing data is not bridged: its ends stay ends of open polylines.
+    The local spacing is the stated one, raised where the samples are sparser (the
+    median of the mean gaps measured around a sample).
 
     Parameters
     ----------
     points : (n, 2) float64
         The samples; rows that are not finite are ignored.
     spacing : float or (n,) float64
-        Each sample's local spacing, > 0. It is raised where the samples themselves
-        are sparser (the upper quartile of nearest distances around a sample).
+        Each sample's local spacing, > 0.
     stretch : float
-        Longest edge, in local spacings.
+        Longest edge in any direction, in local spacings (see step 4 for the rest).
     merge : float
         Merge radius, in local spacings.
 
@@ -95,14 +111,21 @@ def reconstruct_curves(
     xy, local = _validated(points, spacing, stretch, merge)
     if len(xy) < 2:
         return Curves((), (), ())
-    xy, local = _merged(xy, local, merge, stretch)
-    idx, dist = _neighbours(xy, local, SEARCH * stretch, cell=stretch * float(np.median(local)))
-    local = np.maximum(local, _crust_kernel.spacing_floor(idx, dist))
+    cell = stretch * float(np.median(local))
+    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
+    local = _raised(xy, local, idx, dist, stretch * SEARCH, cell)
+    xy, local = _merged(xy, local, idx, dist, merge)
+    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
     xy = _crust_kernel.project_to_lines(xy, idx, dist, FIT * local)
     idx, dist = _crust_kernel.resorted(xy, idx)
-    adj, degree = _graph(xy, local, idx, dist, stretch)
+    adj, degree = _graph(xy, local, idx, dist, stretch, cell)
     order, starts, closed = _crust_kernel.components(adj, degree)
     return _curves(xy, local, order, starts, closed)
+
+
+def _all(xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """True for every sample ``(n,)``: all may be neighbours."""
+    return np.ones(len(xy), dtype=np.bool_)
 
 
 def _validated(
@@ -127,21 +150,38 @@ def _validated(
     return np.ascontiguousarray(xy[keep]), np.ascontiguousarray(local[keep])
 
 
-def _neighbours(
-    xy: NDArray[np.float64], local: NDArray[np.float64], reach: float, *, cell: float
-) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Each sample's ``NEIGHBOURS`` nearest within ``reach`` of its spacing ``(n, k)``."""
-    idx: NDArray[np.int64]
-    dist: NDArray[np.float64]
-    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, reach * local, cell)
-    return idx, dist
+def _raised(
+    xy: NDArray[np.float64],
+    local: NDArray[np.float64],
+    idx: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    search: float,
+    cell: float,
+) -> NDArray[np.float64]:
+    """Spacings ``(n,)`` raised to the measured ones where the samples are sparser.
+
+    Samples with no neighbour within reach (``dist`` all inf) look for their nearest
+    one up to ``search`` spacings away.
+    """
+    nearest = np.full(len(xy), np.inf)
+    lonely = ~np.isfinite(dist[:, 0])
+    if lonely.any():
+        _, wide = _crust_kernel.nearest_within(
+            xy, 1, np.where(lonely, search * local, 0.0), cell, _all(xy)
+        )
+        nearest[lonely] = wide[lonely, 0]
+    floor: NDArray[np.float64] = _crust_kernel.spacing_floor(idx, dist, nearest)
+    return np.maximum(local, floor)
 
 
 def _merged(
-    xy: NDArray[np.float64], local: NDArray[np.float64], merge: float, stretch: float
+    xy: NDArray[np.float64],
+    local: NDArray[np.float64],
+    idx: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    merge: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Samples within ``merge`` spacings of a cluster's first one, averaged."""
-    idx, dist = _neighbours(xy, local, merge, cell=stretch * float(np.median(local)))
     labels, count = _crust_kernel.merge_labels(idx, dist, merge * local)
     members = np.bincount(labels, minlength=count).astype(np.float64)
     centres = np.stack(
@@ -158,14 +198,37 @@ def _graph(
     idx: NDArray[np.int64],
     dist: NDArray[np.float64],
     stretch: float,
+    cell: float,
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The degree-2 graph: NN-crust edges first, then edges between free ends."""
+    """The degree-2 graph: NN-crust edges, then edges between free ends, then long ones.
+
+    The long edges (up to ``LONG`` times ``stretch`` spacings) bridge the wider gaps
+    of irregular sampling, only where they continue the heading of both ends or join
+    two ends that are each other's nearest free vertex.
+    """
     adj = np.full((len(xy), 2), -1, dtype=np.int64)
     degree = np.zeros(len(xy), dtype=np.int64)
     edges, lengths = _crust_kernel.crust_edges(xy, idx, dist, local, stretch)
     _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, 0.0)
     edges, lengths = _crust_kernel.endpoint_edges(xy, idx, dist, local, stretch, adj, degree)
     _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, END_COSINE)
+    for _ in range(FAR_ROUNDS):
+        free = degree < 2
+        edges_before = int(degree.sum())
+        if free.sum() < 2:
+            break
+        longest = LONG * stretch
+        reach = np.where(free, longest * local, 0.0)
+        far_idx, far_dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, reach, cell, free)
+        heading = _crust_kernel.headings(
+            xy, adj, degree, HEADING_REACH * stretch * local, HEADING_STEPS
+        )
+        edges, lengths = _crust_kernel.far_edges(
+            xy, far_idx, far_dist, local, longest, MUTUAL * stretch, degree, heading, ALIGN_COSINE
+        )
+        _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, FAR_COSINE)
+        if int(degree.sum()) == edges_before:
+            break
     return adj, degree
 
 
@@ -247,6 +310,8 @@ def _valid_rings(
     simple = shapely.is_simple(geometries)
     bad = {int(i): SELF_INTERSECTING for i in np.flatnonzero(~simple)}
     good = np.flatnonzero(simple)
+    if len(good) == 0:
+        return [], [(_opened(rings[i]), reason) for i, reason in sorted(bad.items())]
     tree = shapely.STRtree([geometries[i] for i in good])
     left, right = tree.query([geometries[i] for i in good], predicate="intersects")
     for a, b in zip(left, right, strict=True):

@@ -187,12 +187,56 @@ def test_u_shape_is_one_open_polyline() -> None:
 def test_missing_data_splits_a_line_into_two_polylines() -> None:
     rng = np.random.default_rng(5)
     points = np.vstack(
-        [_segment(rng, (0.0, 0.0), (20.0, 0.0), 1.0), _segment(rng, (25.0, 0.0), (45.0, 0.0), 1.0)]
+        [_segment(rng, (0.0, 0.0), (20.0, 0.0), 1.0), _segment(rng, (32.0, 0.0), (52.0, 0.0), 1.0)]
     )
     curves = reconstruct_curves(points, 1.0)
     assert curves.rings == ()
     assert len(curves.polylines) == 2
     assert curves.reasons == (OPEN_SURFACE, OPEN_SURFACE)
+
+
+def test_a_wider_gap_along_the_curve_is_bridged() -> None:
+    """Irregular samples leave gaps of several spacings: crossed where the curve goes on."""
+    rng = np.random.default_rng(5)
+    points = np.vstack(
+        [_segment(rng, (0.0, 0.0), (20.0, 0.0), 1.0), _segment(rng, (25.0, 0.0), (45.0, 0.0), 1.0)]
+    )
+    curves = reconstruct_curves(points, 1.0)
+    assert curves.rings == ()
+    assert len(curves.polylines) == 1
+    assert _longest_edge(curves.polylines[0], closed=False) == pytest.approx(5.0, abs=1.0)
+
+
+def test_a_wider_gap_off_the_curve_is_not_bridged() -> None:
+    """Two lines side by side, the second starting 6 spacings on and 4 aside, stay two."""
+    rng = np.random.default_rng(5)
+    points = np.vstack(
+        [
+            _segment(rng, (20.0, 0.0), (0.0, 0.0), 1.0, endpoint=True),
+            _segment(rng, (26.0, 4.0), (46.0, 4.0), 1.0),
+            _segment(rng, (-10.0, -30.0), (-10.0, 30.0), 1.0),  # something far off
+        ]
+    )
+    curves = reconstruct_curves(points, 1.0)
+    assert curves.rings == ()
+    assert len(curves.polylines) == 3
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_randomly_spaced_samples_make_one_ring(seed: int) -> None:
+    """Virtual-edge samples come in clumps and gaps (exponential gaps, mean 0.8 spacing)."""
+    rng = np.random.default_rng(seed)
+    radius = 20.0
+    gaps = rng.exponential(0.8, 400)
+    arc = np.cumsum(gaps)
+    arc = arc[arc < 2.0 * math.pi * radius]
+    angles = arc / radius
+    points = radius * np.c_[np.cos(angles), np.sin(angles)]
+    points += rng.normal(0.0, 0.05, points.shape)
+    curves = reconstruct_curves(points, 1.0)
+    _assert_valid(curves)
+    assert len(curves.rings) == 1
+    assert curves.polylines == ()
 
 
 def test_far_noise_clump_gives_no_ring() -> None:
