@@ -117,9 +117,9 @@ def _orientation_problem(closed: list[Contour], rings: list[NDArray[np.float64]]
 
 def _stray_problem(stray: dict[int, float]) -> str | None:
     for h, outside in stray.items():
-        if outside <= 1e-12:
+        if outside <= 1e-9:
             return f"hole {h} touches the boundary of its outer ring"
-        return f"hole {h} is not strictly inside an outer ring ({100 * outside:.0f}% outside)"
+        return f"hole {h} is not strictly inside an outer ring ({100 * outside:.3g}% outside)"
     return None
 
 

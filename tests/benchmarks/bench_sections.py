@@ -492,6 +492,23 @@ def run(
     return clean, patchy, real, timing
 
 
+def reduced_config(*, sample: int, full: int = 0) -> Config:
+    """A config for scoring single cases (tests): ``sample`` layers per plan above ``full``."""
+    return Config(
+        models=(),
+        seeds=(0,),
+        families=(),
+        ratios=(),
+        patchy_ratios=(),
+        full=full,
+        sample=sample,
+        filters=(),
+        png=None,
+        png_worst=0,
+        png_real_all=False,
+    )
+
+
 def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument(

@@ -1,0 +1,107 @@
+"""A reduced issue-9 benchmark on two procedural shapes: every layer valid, sane figures."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+
+from tests.benchmarks.bench_sections import (
+    CLEAN_COUNT,
+    CLEAN_IOU,
+    PATCHY_COUNT,
+    PATCHY_IOU,
+    CaseFigures,
+    clean_cloud,
+    patchy_cloud,
+    reduced_config,
+    run_case,
+)
+from tests.procedural import procedural_mesh
+
+pytestmark = pytest.mark.slow
+
+SAMPLE = 10  # layers scored per case (a seeded subset of the plan's layers)
+# Far below the targets: a broken pipeline (nothing closed, rings anywhere) fails here.
+FLOOR = {"clean": (0.8, 0.6), "patchy": (0.3, 0.2)}  # (mean IoU, share of right counts)
+CASES = [
+    ("spheres-0", "clean", 6.0),
+    ("spheres-0", "clean", 0.3),
+    ("plate-0", "clean", 6.0),
+    ("plate-0", "clean", 0.3),
+    ("spheres-0", "patchy", 3.0),
+    ("plate-0", "patchy", 3.0),
+]
+Run = Callable[[str, str, float], CaseFigures]
+
+
+@pytest.fixture(scope="module")
+def run() -> Run:
+    """``run(shape, variant, t/s)``: sample, slice a seeded subset of layers and score, once."""
+    done: dict[tuple[str, str, float], CaseFigures] = {}
+
+    def get(shape: str, variant: str, ratio: float) -> CaseFigures:
+        if (shape, variant, ratio) not in done:
+            family, seed = shape.rsplit("-", 1)
+            make = clean_cloud if variant == "clean" else patchy_cloud
+            cloud = make(shape, procedural_mesh(family, int(seed)))
+            figures = run_case(cloud, variant, ratio, reduced_config(sample=SAMPLE))[0]
+            print(f"\n{figures}")
+            done[shape, variant, ratio] = figures
+        return done[shape, variant, ratio]
+
+    return get
+
+
+def _ids(case: tuple[str, str, float]) -> str:
+    return f"{case[0]}/{case[1]}/t{case[2]:g}"
+
+
+@pytest.mark.parametrize("case", CASES, ids=_ids)
+def test_every_layer_is_a_valid_polygon_set(run: Run, case: tuple[str, str, float]) -> None:
+    figures = run(*case)
+    assert figures.scored == min(SAMPLE, figures.layers)
+    assert figures.valid == 1.0, figures.invalid
+
+
+@pytest.mark.parametrize("case", CASES, ids=_ids)
+def test_figures_above_a_sane_floor(run: Run, case: tuple[str, str, float]) -> None:
+    figures = run(*case)
+    iou, count = FLOOR[case[1]]
+    assert figures.mean_iou >= iou, figures.worst
+    assert figures.count_match >= count, figures.worst
+
+
+def _targets(variant: str, failing: dict[tuple[str, str, float], str]) -> list[object]:
+    """The cases of ``variant``; those that do not meet the targets yet are strict xfails."""
+    return [
+        pytest.param(
+            case, id=_ids(case), marks=pytest.mark.xfail(strict=True, reason=failing[case])
+        )
+        if case in failing
+        else pytest.param(case, id=_ids(case))
+        for case in CASES
+        if case[1] == variant
+    ]
+
+
+# Measured on main 84a34f5 (the lead flips these as the rewrite meets the targets).
+NOT_YET = {
+    ("plate-0", "clean", 0.3): "issue 9: plate with flat faces at t/s 0.3 below IoU 0.97",
+    ("spheres-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU about 0.6",
+    ("plate-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU about 0.4",
+}
+
+
+@pytest.mark.parametrize("case", _targets("clean", NOT_YET))
+def test_clean_cases_meet_issue_9_targets(run: Run, case: tuple[str, str, float]) -> None:
+    figures = run(*case)
+    assert figures.mean_iou >= CLEAN_IOU, figures.worst
+    assert figures.count_match >= CLEAN_COUNT, figures.worst
+
+
+@pytest.mark.parametrize("case", _targets("patchy", NOT_YET))
+def test_patchy_cases_meet_issue_9_targets(run: Run, case: tuple[str, str, float]) -> None:
+    figures = run(*case)
+    assert figures.mean_iou >= PATCHY_IOU, figures.worst
+    assert figures.count_match >= PATCHY_COUNT, figures.worst
