@@ -22,6 +22,10 @@ of issue 9's t/s figures; the build direction is +z after turning each model's u
 
 ``--case NAME`` keeps the cases whose name contains NAME (repeatable). ``--json FILE``
 writes every figure; ``--png DIR`` draws the worst and the invalid layers of each case.
+``--param contour=crust`` (repeatable) sets a ``SliceParameters`` field for every slice;
+a value ending in ``sp`` is in spacings (``cluster_distance=2sp``; on real files the unit
+is their median nearest-neighbour distance). ``--first-seed N`` draws other shapes and
+samples (seeds N, N+1, ...): cases nobody tuned on.
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ from tests.groundtruth import (
     area_spacing,
     compare_layer,
     load_model,
+    median_spacing,
     mesh_sections,
     sample_patchy,
     sample_surface,
@@ -96,7 +101,7 @@ class Config:
     """What one run does."""
 
     models: tuple[str, ...]
-    seeds: tuple[int, ...]
+    seeds: int
     families: tuple[str, ...]
     ratios: tuple[float, ...]
     patchy_ratios: tuple[float, ...]
@@ -106,6 +111,15 @@ class Config:
     png: Path | None
     png_worst: int
     png_real_all: bool
+    overrides: tuple[tuple[str, str], ...] = ()
+    first_seed: int = 0
+
+    def parameters(self, spacing: float, **fixed: object) -> SliceParameters:
+        """``SliceParameters(**fixed)`` with the ``--param`` overrides (``sp`` = spacing)."""
+        values = dict(fixed)
+        for name, text in self.overrides:
+            values[name] = override_value(name, text, spacing)
+        return SliceParameters(**values)  # type: ignore[arg-type]
 
     def wants(self, name: str) -> bool:
         """True when case ``name`` passes the ``--case`` filters."""
@@ -156,6 +170,21 @@ class RealFigures:
     examples: list[str] = field(default_factory=list)
 
 
+_INT_FIELDS = {"neighbors", "layers", "max_layers"}
+
+
+def override_value(name: str, text: str, spacing: float) -> object:
+    """The value of ``--param name=text``: an int, a float, ``N sp`` or a string."""
+    if name in _INT_FIELDS:
+        return int(text)
+    if text.endswith("sp"):
+        return float(text[:-2]) * spacing
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def log(message: str) -> None:
     """Progress, on stderr."""
     print(message, file=sys.stderr, flush=True)
@@ -196,7 +225,7 @@ def meshes(config: Config, folder: Path | None) -> Iterator[tuple[str, trimesh.T
             continue
         yield model, load_model(folder, model)
     for family in config.families:
-        for seed in config.seeds:
+        for seed in range(config.first_seed, config.first_seed + config.seeds):
             yield f"{family}-{seed}", GENERATORS[family](seed)
 
 
@@ -231,7 +260,9 @@ def run_case(
 ) -> tuple[CaseFigures, list[Layer], list[BaseGeometry], list[LayerValidity], list[float]]:
     """Slice ``cloud`` with ``t = ratio * s`` and score the chosen layers (and their IoU)."""
     name = f"{cloud.name}/{variant}/t{ratio:g}"
-    parameters = SliceParameters(layer_thickness=ratio * cloud.spacing, max_layers=MAX_LAYERS)
+    parameters = config.parameters(
+        cloud.spacing, layer_thickness=ratio * cloud.spacing, max_layers=MAX_LAYERS
+    )
     started = time.perf_counter()
     plan = plan_slice(cloud.points, parameters)
     indices = chosen_layers(name, plan.layers, config)
@@ -266,13 +297,14 @@ def run_case(
 
 
 def run_real(
-    folder: Path, file: str, layers: int
+    folder: Path, file: str, layers: int, config: Config
 ) -> tuple[RealFigures, list[Layer], list[LayerValidity]]:
     """Slice one real file along its up axis and check every layer."""
     from slicer_core.io import load_point_cloud
 
     cloud = load_point_cloud(folder / file)
-    parameters = SliceParameters(layers=layers, build_direction=REAL_UP[file])
+    spacing = median_spacing(np.asarray(cloud.points)) if config.overrides else 1.0
+    parameters = config.parameters(spacing, layers=layers, build_direction=REAL_UP[file])
     started = time.perf_counter()
     result = slice_point_cloud(np.asarray(cloud.points), parameters)
     seconds = time.perf_counter() - started
@@ -297,12 +329,13 @@ def run_real(
     return figures, list(result.layers), checks
 
 
-def slice_seconds(points: NDArray[np.float64]) -> float:
+def slice_seconds(cloud: Cloud, config: Config) -> float:
     """Seconds to slice into the default 40 layers (best of 3 when under 2 s: less noise)."""
     best = float("inf")
+    parameters = config.parameters(cloud.spacing)
     for _ in range(3):
         started = time.perf_counter()
-        slice_point_cloud(points, SliceParameters())
+        slice_point_cloud(cloud.points, parameters)
         best = min(best, time.perf_counter() - started)
         if best >= 2.0:
             break
@@ -460,7 +493,7 @@ def run(
             timed = config.wants(f"{name}/{variant}/time")
             if not wanted and not timed:
                 continue
-            cloud = make(name, mesh)
+            cloud = make(name, mesh, config.first_seed)
             for ratio in wanted:
                 log(f"{name}/{variant}/t{ratio:g} ...")
                 figures, layers, truths, checks, ious = run_case(cloud, variant, ratio, config)
@@ -468,7 +501,7 @@ def run(
                 sink.append(figures)
                 draw_case(config, figures.name, layers, truths, checks, ious)
             if timed:
-                timing.append((f"{name}/{variant}", slice_seconds(cloud.points)))
+                timing.append((f"{name}/{variant}", slice_seconds(cloud, config)))
                 log(f"   {name}/{variant} 40 layers: {timing[-1][1]:.2f} s")
     real: list[RealFigures] = []
     if folder is not None:
@@ -478,7 +511,7 @@ def run(
                 if not config.wants(name) or not (folder / file).is_file():
                     continue
                 log(f"{name} ...")
-                figures, layers, checks = run_real(folder, file, count)
+                figures, layers, checks = run_real(folder, file, count, config)
                 real.append(figures)
                 draw_case(
                     config,
@@ -496,7 +529,7 @@ def reduced_config(*, sample: int, full: int = 0) -> Config:
     """A config for scoring single cases (tests): ``sample`` layers per plan above ``full``."""
     return Config(
         models=(),
-        seeds=(0,),
+        seeds=1,
         families=(),
         ratios=(),
         patchy_ratios=(),
@@ -524,6 +557,16 @@ def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
     )
     parser.add_argument("--seeds", type=int, default=None, help="procedural seeds per family")
     parser.add_argument(
+        "--first-seed", type=int, default=0, help="first procedural seed and sampling seed"
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE[sp]",
+        help="a SliceParameters field for every slice, e.g. contour=crust",
+    )
+    parser.add_argument(
         "--full", type=int, default=None, help="score every layer of plans up to this many layers"
     )
     parser.add_argument(
@@ -539,7 +582,7 @@ def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
     quick = args.quick
     config = Config(
         models=("horse", "fertility"),
-        seeds=tuple(range(args.seeds if args.seeds is not None else (1 if quick else 2))),
+        seeds=args.seeds if args.seeds is not None else (1 if quick else 2),
         families=("plate", "spheres", "tubes") if quick else tuple(GENERATORS),
         ratios=RATIOS,
         patchy_ratios=(1.0, 6.0) if quick else PATCHY_RATIOS,
@@ -549,14 +592,24 @@ def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
         png=args.png,
         png_worst=args.png_worst,
         png_real_all=args.png_real_all,
+        overrides=tuple(_split(item) for item in args.param),
+        first_seed=args.first_seed,
     )
     return config, args.json
+
+
+def _split(item: str) -> tuple[str, str]:
+    name, _, text = item.partition("=")
+    return name.strip().replace("-", "_"), text.strip()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; exit 0 when every target of issue 9 is met, 1 otherwise."""
     config, json_path = parse(argv)
     print(machine())
+    if config.overrides or config.first_seed:
+        shown = " ".join(f"{n}={v}" for n, v in config.overrides)
+        print(f"parameters: {shown or 'defaults'}; first seed {config.first_seed}")
     started = time.perf_counter()
     clean, patchy, real, timing = run(config)
     ok = report(clean, patchy, real, timing)
