@@ -57,7 +57,8 @@ def check_layer(layer: Layer) -> LayerValidity:
     The rules, checked in this order:
 
     1. every ring has at least 3 distinct vertices and is simple;
-    2. outers are counter-clockwise and holes clockwise (the result's contract);
+    2. outers are counter-clockwise and holes clockwise, and each reported ``area``
+       is the ring's signed shoelace area (the result's contract);
     3. every hole lies strictly inside an outer;
     4. no two rings cross or touch, not even at one point;
     5. the MultiPolygon is valid for shapely (no nested shells or holes, outers
@@ -112,6 +113,9 @@ def _orientation_problem(closed: list[Contour], rings: list[NDArray[np.float64]]
         if contour.hole == counter_clockwise:
             kind, turn = ("hole", "counter-clockwise") if contour.hole else ("outer", "clockwise")
             return f"{kind} ring {k} is {turn}"
+        shoelace = Polygon(ring).area * (1.0 if counter_clockwise else -1.0)
+        if not np.isclose(contour.area, shoelace, rtol=1e-6, atol=0.0):
+            return f"ring {k} reports area {contour.area:.6g}, its shoelace area is {shoelace:.6g}"
     return None
 
 

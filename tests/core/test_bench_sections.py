@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import pytest
 
 from tests.benchmarks.bench_sections import (
@@ -12,14 +13,14 @@ from tests.benchmarks.bench_sections import (
     PATCHY_COUNT,
     PATCHY_IOU,
     CaseFigures,
+    chosen_layers,
     clean_cloud,
+    override_value,
     patchy_cloud,
     reduced_config,
     run_case,
 )
 from tests.procedural import procedural_mesh
-
-pytestmark = pytest.mark.slow
 
 SAMPLE = 10  # layers scored per case (a seeded subset of the plan's layers)
 # Far below the targets: a broken pipeline (nothing closed, rings anywhere) fails here.
@@ -33,6 +34,25 @@ CASES = [
     ("plate-0", "patchy", 3.0),
 ]
 Run = Callable[[str, str, float], CaseFigures]
+
+
+def test_small_plans_score_every_layer_big_ones_a_seeded_subset() -> None:
+    config = reduced_config(sample=7, full=20)
+    assert np.array_equal(chosen_layers("a/clean/t6", 20, config), np.arange(20))
+    subset = chosen_layers("a/clean/t0.1", 5000, config)
+    assert len(subset) == 7 and np.all(np.diff(subset) > 0) and subset[-1] < 5000
+    assert np.array_equal(subset, chosen_layers("a/clean/t0.1", 5000, config))
+    assert not np.array_equal(subset, chosen_layers("b/clean/t0.1", 5000, config))
+
+
+def test_overrides_read_spacings_numbers_and_names() -> None:
+    assert override_value("cluster_distance", "2sp", 0.5) == 1.0
+    assert override_value("neighbors", "12", 0.5) == 12
+    assert override_value("column_radius", "0.25", 0.5) == 0.25
+    assert override_value("contour", "crust", 0.5) == "crust"
+    config = reduced_config(sample=1)
+    config = type(config)(**{**config.__dict__, "overrides": (("cluster_distance", "3sp"),)})
+    assert config.parameters(0.1, layers=5).cluster_distance == pytest.approx(0.3)
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +77,7 @@ def _ids(case: tuple[str, str, float]) -> str:
     return f"{case[0]}/{case[1]}/t{case[2]:g}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=_ids)
 def test_every_layer_is_a_valid_polygon_set(run: Run, case: tuple[str, str, float]) -> None:
     figures = run(*case)
@@ -64,6 +85,7 @@ def test_every_layer_is_a_valid_polygon_set(run: Run, case: tuple[str, str, floa
     assert figures.valid == 1.0, figures.invalid
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=_ids)
 def test_figures_above_a_sane_floor(run: Run, case: tuple[str, str, float]) -> None:
     figures = run(*case)
@@ -93,6 +115,7 @@ NOT_YET = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", _targets("clean", NOT_YET))
 def test_clean_cases_meet_issue_9_targets(run: Run, case: tuple[str, str, float]) -> None:
     figures = run(*case)
@@ -100,6 +123,7 @@ def test_clean_cases_meet_issue_9_targets(run: Run, case: tuple[str, str, float]
     assert figures.count_match >= CLEAN_COUNT, figures.worst
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", _targets("patchy", NOT_YET))
 def test_patchy_cases_meet_issue_9_targets(run: Run, case: tuple[str, str, float]) -> None:
     figures = run(*case)

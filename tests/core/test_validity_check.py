@@ -80,6 +80,16 @@ INVALID_LAYERS = {
         "Holes are nested",
     ),
     "the same ring twice": (_layer(_square(0, 0, 1), _square(0, 0, 1)), "touch"),
+    "area of the wrong sign": (
+        _layer(
+            Contour(_square(0, 0, 1).points, closed=True, hole=False, area=-1.0, class_points=4)
+        ),
+        "reports area",
+    ),
+    "area of another ring": (
+        _layer(Contour(_square(0, 0, 1).points, closed=True, hole=False, area=2.0, class_points=4)),
+        "reports area",
+    ),
 }
 
 
