@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from tests.benchmarks.bench_sections import (
+from tests.bench_cases import (
     CLEAN_COUNT,
     CLEAN_IOU,
     PATCHY_COUNT,

@@ -10,7 +10,7 @@ import pytest
 from slicer_core.io import load_point_cloud
 from slicer_core.parameters import SliceParameters
 from slicer_core.pipeline import slice_point_cloud
-from tests.benchmarks.bench_sections import REAL_LAYERS, REAL_UP
+from tests.bench_cases import REAL_LAYERS, REAL_UP
 from tests.validity import check_layer
 
 pytestmark = [pytest.mark.slow, pytest.mark.data]
