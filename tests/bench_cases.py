@@ -77,6 +77,7 @@ class Config:
     png_worst: int
     png_real_all: bool
     overrides: tuple[tuple[str, str], ...] = ()
+    validity_all: bool = False
     first_seed: int = 0
 
     def parameters(self, spacing: float, **fixed: object) -> SliceParameters:
@@ -103,7 +104,17 @@ class Cloud:
 
 @dataclass
 class CaseFigures:
-    """The figures of one case."""
+    """The figures of one case.
+
+    ``layers`` in the plan, ``scored`` against exact sections (all, or a seeded
+    subset), ``checked`` for validity (the scored ones, or all with
+    ``Config.validity_all``); ``open_per_layer`` open curves per scored layer;
+    ``mean_iou``, ``count_match`` (share of layers with the truth's ring count),
+    ``valid`` (share of checked layers), ``boundary`` (pooled mean distance from our
+    closed rings to the true boundary, in s); ``seconds`` to plan and slice the scored
+    layers; ``invalid`` counts the invalid layers by reason; ``worst`` describes the
+    three layers of lowest IoU.
+    """
 
     name: str
     model: str
@@ -111,6 +122,8 @@ class CaseFigures:
     ratio: float
     layers: int
     scored: int
+    checked: int
+    open_per_layer: float
     mean_iou: float
     count_match: float
     valid: float
@@ -211,6 +224,11 @@ def run_case(
     scores = [compare_layer(a, b, cloud.spacing) for a, b in zip(layers, truths, strict=True)]
     checks = [check_layer(layer) for layer in layers]
     share, kinds = layer_summary(checks)
+    checked = len(checks)
+    if config.validity_all and len(indices) < plan.layers:
+        every = [check_layer(layer) for layer in slice_layers(plan, 0, plan.layers)]
+        share, kinds = layer_summary(every)
+        checked = len(every)
     samples = sum(s.boundary_samples for s in scores)
     pooled = sum(s.boundary_distance * s.boundary_samples for s in scores if s.boundary_samples)
     worst = sorted(scores, key=lambda s: (s.iou, s.index))[:3]
@@ -221,6 +239,8 @@ def run_case(
         ratio=ratio,
         layers=plan.layers,
         scored=len(indices),
+        checked=checked,
+        open_per_layer=float(np.mean([s.open_contours for s in scores])),
         mean_iou=float(np.mean([s.iou for s in scores])),
         count_match=float(np.mean([s.count_match for s in scores])),
         valid=share,

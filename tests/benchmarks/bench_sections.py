@@ -25,7 +25,12 @@ writes every figure; ``--png DIR`` draws the worst and the invalid layers of eac
 ``--param contour=crust`` (repeatable) sets a ``SliceParameters`` field for every slice;
 a value ending in ``sp`` is in spacings (``cluster_distance=2sp``; on real files the unit
 is their median nearest-neighbour distance). ``--first-seed N`` draws other shapes and
-samples (seeds N, N+1, ...): cases nobody tuned on.
+samples (seeds N, N+1, ...): cases nobody tuned on. ``--validity-all`` checks every layer
+of the big plans too, not only the scored subset.
+
+Columns: layers scored / in the plan, mean IoU, share of layers with the true ring count,
+share of valid layers, mean distance of our closed rings to the true boundary (in s),
+open curves per layer, seconds to plan and slice the scored layers.
 """
 
 from __future__ import annotations
@@ -137,12 +142,13 @@ def case_line(f: CaseFigures) -> str:
     scored = f"{f.scored}/{f.layers}"
     return (
         f"{f.name:<28} {scored:>10} {f.mean_iou:7.4f} {100 * f.count_match:6.1f}% "
-        f"{100 * f.valid:6.1f}% {f.boundary:7.3f} {f.seconds:8.2f}"
+        f"{100 * f.valid:6.1f}% {f.boundary:7.3f} {f.open_per_layer:5.2f} {f.seconds:8.2f}"
     )
 
 
 CASE_HEADER = (
-    f"{'case':<28} {'layers':>10} {'IoU':>7} {'count':>7} {'valid':>7} {'dist/s':>7} {'seconds':>8}"
+    f"{'case':<28} {'layers':>10} {'IoU':>7} {'count':>7} {'valid':>7} {'dist/s':>7} "
+    f"{'open':>5} {'seconds':>8}"
 )
 
 
@@ -316,6 +322,11 @@ def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
     parser.add_argument(
         "--png-real-all", action="store_true", help="with --png: draw every layer of the real files"
     )
+    parser.add_argument(
+        "--validity-all",
+        action="store_true",
+        help="check the validity of every layer of the big plans too (slices them all)",
+    )
     parser.add_argument("--json", type=Path, default=None, metavar="FILE")
     args = parser.parse_args(argv)
     quick = args.quick
@@ -331,6 +342,7 @@ def parse(argv: list[str] | None) -> tuple[Config, Path | None]:
         png=args.png,
         png_worst=args.png_worst,
         png_real_all=args.png_real_all,
+        validity_all=args.validity_all,
         overrides=tuple(_split(item) for item in args.param),
         first_seed=args.first_seed,
     )
