@@ -33,6 +33,8 @@ CASES = [
     ("spheres-0", "patchy", 3.0),
     ("plate-0", "patchy", 3.0),
 ]
+# Validity only: thin walls close together (44d074f gave invalid layers here).
+VALIDITY_ONLY = [("tubes-0", "clean", 6.0), ("tubes-0", "clean", 1.0)]
 Run = Callable[[str, str, float], CaseFigures]
 
 
@@ -78,7 +80,7 @@ def _ids(case: tuple[str, str, float]) -> str:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", CASES, ids=_ids)
+@pytest.mark.parametrize("case", CASES + VALIDITY_ONLY, ids=_ids)
 def test_every_layer_is_a_valid_polygon_set(run: Run, case: tuple[str, str, float]) -> None:
     figures = run(*case)
     assert figures.scored == min(SAMPLE, figures.layers)
