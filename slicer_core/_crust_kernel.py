@@ -96,19 +96,21 @@ def _offer(idx, dist, p, q, d):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _offer_cell(xy, a, b, items, first, last, reach, wanted, idx, dist):  # type: ignore[no-untyped-def]
-    """Offer the wanted points of ``items[first:last]`` to each of ``items[a:b]`` in reach."""
-    for f in range(first, last):
-        q = items[f]
+def _offer_cell(sorted_xy, a, b, first, last, reach2, wanted, idx, dist):  # type: ignore[no-untyped-def]
+    """Offer the wanted points ``first:last`` to each point ``a:b`` within its reach.
+
+    Indices are positions in cell order (``sorted_xy``); ``reach2`` is squared.
+    """
+    k = idx.shape[1]
+    for q in range(first, last):
         if not wanted[q]:
             continue
-        qx, qy = xy[q, 0], xy[q, 1]
-        for e in range(a, b):
-            p = items[e]
-            dx = qx - xy[p, 0]
-            dy = qy - xy[p, 1]
+        qx, qy = sorted_xy[q, 0], sorted_xy[q, 1]
+        for p in range(a, b):
+            dx = qx - sorted_xy[p, 0]
+            dy = qy - sorted_xy[p, 1]
             d = dx * dx + dy * dy
-            if d <= reach[p] * reach[p] and q != p:
+            if d <= reach2[p] and d < dist[p, k - 1] and q != p:
                 _offer(idx, dist, p, q, d)
 
 
@@ -116,8 +118,9 @@ def _offer_cell(xy, a, b, items, first, last, reach, wanted, idx, dist):  # type
 def nearest_within(xy, k, reach, cell, wanted):  # type: ignore[no-untyped-def]
     """Each point's ``k`` nearest other wanted points, among those within its own reach.
 
-    Cell after occupied cell: the points of one cell share the look-up of the cells
-    around it. A point of reach 0 is not searched.
+    Cell after occupied cell, over the points put in cell order (contiguous in
+    memory): the points of one cell share the look-up of the cells around it. A
+    point of reach 0 is not searched.
 
     Parameters
     ----------
@@ -133,29 +136,40 @@ def nearest_within(xy, k, reach, cell, wanted):  # type: ignore[no-untyped-def]
     dist : (n, k) float64, their distances, inf past the last one
     """
     n = xy.shape[0]
-    idx = np.full((n, k), -1, dtype=np.int64)
-    dist = np.full((n, k), np.inf)
     items, starts, cell_keys, table_keys, table_cells, columns, _, _ = hashed_grid(xy, cell)
+    sorted_xy = np.empty((n, 2))
+    reach2 = np.empty(n)
+    sorted_wanted = np.empty(n, dtype=np.bool_)
+    for e in range(n):
+        sorted_xy[e, 0], sorted_xy[e, 1] = xy[items[e], 0], xy[items[e], 1]
+        reach2[e] = reach[items[e]] * reach[items[e]]
+        sorted_wanted[e] = wanted[items[e]]
+    near = np.full((n, k), -1, dtype=np.int64)
+    near2 = np.full((n, k), np.inf)
     for c in range(cell_keys.shape[0]):
         a, b = starts[c], starts[c + 1]
         widest = 0.0
         for e in range(a, b):
-            widest = max(widest, reach[items[e]])
+            widest = max(widest, reach2[e])
         if widest <= 0.0:
             continue
         # a point within reach lies at most this many cells away (any place in the cell)
-        rings = np.int64(np.ceil(widest / cell))
+        rings = np.int64(np.ceil(np.sqrt(widest) / cell))
         ix, iy = cell_keys[c] // columns, cell_keys[c] % columns
         for ii in range(ix - rings, ix + rings + 1):
             for jj in range(iy - rings, iy + rings + 1):
                 other = _find_cell(ii, jj, columns, table_keys, table_cells)
                 if other >= 0:
-                    _offer_cell(
-                        xy, a, b, items, starts[other], starts[other + 1], reach, wanted, idx, dist
-                    )
-    for p in range(n):
+                    first, last = starts[other], starts[other + 1]
+                    _offer_cell(sorted_xy, a, b, first, last, reach2, sorted_wanted, near, near2)
+    idx = np.full((n, k), -1, dtype=np.int64)
+    dist = np.full((n, k), np.inf)
+    for e in range(n):
+        p = items[e]
         for a in range(k):
-            dist[p, a] = np.sqrt(dist[p, a])
+            if near[e, a] >= 0:
+                idx[p, a] = items[near[e, a]]
+                dist[p, a] = np.sqrt(near2[e, a])
     return idx, dist
 
 
@@ -456,6 +470,12 @@ def headings(xy, adj, degree, reach, steps):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _has_heading(heading, p):  # type: ignore[no-untyped-def]
+    """True when vertex ``p`` has a heading (see ``headings``)."""
+    return heading[p, 0] != 0.0 or heading[p, 1] != 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _ahead(xy, p, q, heading, cos_align):  # type: ignore[no-untyped-def]
     """True when ``q`` lies within the cone about ``p``'s heading (any point, without one)."""
     hx, hy = heading[p, 0], heading[p, 1]
@@ -471,9 +491,9 @@ def far_edges(xy, idx, dist, spacing, stretch, mutual_stretch, degree, heading, 
 
     An edge ``p-q`` between vertices of degree < 2 (``idx`` lists only such) at most
     ``stretch * max(spacing[p], spacing[q])`` long is a candidate when it continues
-    the heading of each end (within the cone of cosine ``cos_align``; an end without
-    a heading accepts any); one at most ``mutual_stretch`` spacings long also when
-    ``p`` and ``q`` are each other's nearest.
+    the heading of each end (within the cone of cosine ``cos_align``; one end may
+    have no heading, and then accepts any); one at most ``mutual_stretch`` spacings
+    long also when ``p`` and ``q`` are each other's nearest.
 
     Returns
     -------
@@ -495,8 +515,11 @@ def far_edges(xy, idx, dist, spacing, stretch, mutual_stretch, degree, heading, 
             if dist[p, a] > stretch * wider:
                 continue
             mutual = a == 0 and idx[q, 0] == p and dist[p, a] <= mutual_stretch * wider
+            guided = _has_heading(heading, p) or _has_heading(heading, q)
             if mutual or (
-                _ahead(xy, p, q, heading, cos_align) and _ahead(xy, q, p, heading, cos_align)
+                guided
+                and _ahead(xy, p, q, heading, cos_align)
+                and _ahead(xy, q, p, heading, cos_align)
             ):
                 edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, a]
                 e += 1

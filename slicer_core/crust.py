@@ -11,17 +11,17 @@ from numpy.typing import ArrayLike, NDArray
 from slicer_core import _crust_kernel
 from slicer_core.errors import ParameterError
 
-NEIGHBOURS = 8  # nearest samples considered per sample
+NEIGHBOURS = 6  # nearest samples considered per sample
 SEARCH = 3.0  # a sample alone within STRETCH looks this many times farther (to measure it)
-MERGE = 0.35  # samples closer than this many local spacings are averaged into one
-FIT = 1.5  # each sample is moved onto the line fitted within this many spacings
-STRETCH = 2.5  # no edge longer than this many local spacings (the larger of its two ends)
+FIT = 2.0  # each sample is moved onto the line fitted within this many spacings ...
+MERGE = 0.7  # ... and those then closer than this many local spacings averaged into one
+STRETCH = 4.0  # no edge longer than this many local spacings (the larger of its two ends)
 END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120° ...
-LONG = 3.2  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
+LONG = 2.0  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
 ALIGN_COSINE = float(np.cos(np.deg2rad(30.0)))  # ... within this angle of each ...
-MUTUAL = 1.8  # ... or (this many times STRETCH) between ends that are each other's nearest
+MUTUAL = 1.2  # ... or (this many times STRETCH) between ends that are each other's nearest
 FAR_COSINE = -0.3  # ... turning by less than about 70° at each end
-FAR_ROUNDS = 3  # rounds of wide-gap edges (each may leave two ends each other's nearest)
+FAR_ROUNDS = 6  # rounds of wide-gap edges (each may leave two ends each other's nearest)
 HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at most) ...
 HEADING_REACH = 1.2  # ... or from the first vertex this many (times STRETCH) away
 NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
@@ -66,9 +66,9 @@ def reconstruct_curves(
 ) -> Curves:
     """Connect one layer's section samples into closed rings and open polylines.
 
-    1. Samples closer than ``merge`` local spacings are averaged (duplicates,
-       clumps), then each is moved onto the line fitted to its neighbours (a
-       one-step moving-least-squares projection, against noise).
+    1. Each sample is moved onto the line fitted to its neighbours (a one-step
+       moving-least-squares projection, against noise), then samples closer than
+       ``merge`` local spacings are averaged (duplicates, clumps).
     2. NN-crust (Dey and Kumar 1999): each sample is joined to its nearest
        neighbour and to its half-neighbour, the nearest sample more than 90° away
        from that neighbour. Edges are added shortest first, and only while both ends
@@ -77,8 +77,9 @@ def reconstruct_curves(
     3. Ends left free are joined to near free vertices, turning by less than 120°.
     4. Wider gaps, which irregular samples (virtual-edge intersections come in
        clumps and gaps) leave often: an edge up to ``LONG * stretch`` spacings is
-       made where it continues the heading of both ends, or up to ``MUTUAL *
-       stretch`` between two ends that are each other's nearest free vertex.
+       made where it continues the heading of both ends (within 30°), or up to
+       ``MUTUAL * stretch`` between two ends that are each other's nearest free
+       vertex, turning by less than about 70° at each.
 
     No other edge is longer than ``stretch`` local spacings (the larger of its two
     ends), so missing data is not bridged: its ends stay ends of open polylines.
@@ -114,10 +115,10 @@ def reconstruct_curves(
     cell = stretch * float(np.median(local))
     idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
     local = _raised(xy, local, idx, dist, stretch * SEARCH, cell)
-    xy, local = _merged(xy, local, idx, dist, merge)
-    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
     xy = _crust_kernel.project_to_lines(xy, idx, dist, FIT * local)
     idx, dist = _crust_kernel.resorted(xy, idx)
+    xy, local = _merged(xy, local, idx, dist, merge)
+    idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
     adj, degree = _graph(xy, local, idx, dist, stretch, cell)
     order, starts, closed = _crust_kernel.components(adj, degree)
     return _curves(xy, local, order, starts, closed)
@@ -160,16 +161,17 @@ def _raised(
 ) -> NDArray[np.float64]:
     """Spacings ``(n,)`` raised to the measured ones where the samples are sparser.
 
-    Samples with no neighbour within reach (``dist`` all inf) look for their nearest
-    one up to ``search`` spacings away.
+    Samples with no neighbour within reach (``dist`` all inf) look for their two
+    nearest up to ``search`` spacings away: the farther is the gap of a curve through
+    the sample (none when only one is found).
     """
     nearest = np.full(len(xy), np.inf)
     lonely = ~np.isfinite(dist[:, 0])
     if lonely.any():
         _, wide = _crust_kernel.nearest_within(
-            xy, 1, np.where(lonely, search * local, 0.0), cell, _all(xy)
+            xy, 2, np.where(lonely, search * local, 0.0), cell, _all(xy)
         )
-        nearest[lonely] = wide[lonely, 0]
+        nearest[lonely] = wide[lonely, 1]  # a curve through it: one on each side
     floor: NDArray[np.float64] = _crust_kernel.spacing_floor(idx, dist, nearest)
     return np.maximum(local, floor)
 

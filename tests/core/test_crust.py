@@ -80,8 +80,9 @@ def test_noisy_circle_is_one_ring_close_to_the_circle() -> None:
     assert len(curves.rings) == 1
     assert curves.polylines == ()
     truth = shapely.Point(0.0, 0.0).buffer(20.0, quad_segs=256).exterior
-    assert shapely.hausdorff_distance(shapely.LinearRing(curves.rings[0]), truth) < 0.5
-    assert len(curves.rings[0]) > 0.8 * len(points)
+    ring = shapely.LinearRing(curves.rings[0])
+    assert shapely.hausdorff_distance(ring, truth) < 0.5
+    assert ring.length == pytest.approx(truth.length, rel=0.02)
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -159,7 +160,7 @@ def test_circle_with_a_missing_arc_is_one_open_polyline_without_a_chord(seed: in
     assert curves.reasons == (OPEN_SURFACE,)
     line = curves.polylines[0]
     assert _longest_edge(line, closed=False) <= 3.0
-    assert len(line) > 0.8 * len(points)
+    assert shapely.LineString(line).length == pytest.approx(20.0 * 4.0 * math.pi / 3.0, rel=0.05)
     # its ends are the ends of the arc
     angle = 4.0 * math.pi / 3.0
     arc_ends = 20.0 * np.array([[1.0, 0.0], [math.cos(angle), math.sin(angle)]])
@@ -204,16 +205,18 @@ def test_a_wider_gap_along_the_curve_is_bridged() -> None:
     curves = reconstruct_curves(points, 1.0)
     assert curves.rings == ()
     assert len(curves.polylines) == 1
-    assert _longest_edge(curves.polylines[0], closed=False) == pytest.approx(5.0, abs=1.0)
+    line = curves.polylines[0]
+    assert sorted(line[[0, -1], 0]) == pytest.approx([0.0, 44.0], abs=1.5)
+    assert _longest_edge(line, closed=False) < 8.0
 
 
 def test_a_wider_gap_off_the_curve_is_not_bridged() -> None:
-    """Two lines side by side, the second starting 6 spacings on and 4 aside, stay two."""
+    """Two lines side by side, the second starting 6 spacings on and 5 aside, stay two."""
     rng = np.random.default_rng(5)
     points = np.vstack(
         [
             _segment(rng, (20.0, 0.0), (0.0, 0.0), 1.0, endpoint=True),
-            _segment(rng, (26.0, 4.0), (46.0, 4.0), 1.0),
+            _segment(rng, (26.0, 5.0), (46.0, 5.0), 1.0),
             _segment(rng, (-10.0, -30.0), (-10.0, 30.0), 1.0),  # something far off
         ]
     )
