@@ -8,6 +8,8 @@ from slicer_core._jit import njit
 
 # A hashed grid's table has at least this many slots per occupied cell (a power of 2).
 SLOTS_PER_CELL = 2
+# ... and at most this many cells along a side (so that a cell key fits an int64).
+MAX_CELLS_PER_SIDE = 2.0**30
 
 
 @njit(cache=True, nogil=True)
@@ -33,9 +35,12 @@ def hashed_grid(xy, cell):  # type: ignore[no-untyped-def]
     table_keys, table_cells : (size,) int64, open-addressing table key -> cell (-1 free)
     columns : int
     x0, y0 : float, the grid's origin
+    cell : float, the cell size used (``cell``, or larger for a huge extent)
     """
     n = xy.shape[0]
     x0, y0 = xy[:, 0].min(), xy[:, 1].min()
+    extent = max(xy[:, 0].max() - x0, xy[:, 1].max() - y0)
+    cell = max(cell, extent / MAX_CELLS_PER_SIDE)  # keys must fit an int64
     columns = np.int64((xy[:, 1].max() - y0) / cell) + 3
     keys = np.empty(n, dtype=np.int64)
     for p in range(n):
@@ -62,7 +67,7 @@ def hashed_grid(xy, cell):  # type: ignore[no-untyped-def]
             s = (s + 1) & (size - 1)
         table_keys[s] = cell_keys[c]
         table_cells[s] = c
-    return items, starts[: m + 1], cell_keys[:m], table_keys, table_cells, columns, x0, y0
+    return items, starts[: m + 1], cell_keys[:m], table_keys, table_cells, columns, x0, y0, cell
 
 
 @njit(cache=True, nogil=True)
@@ -136,7 +141,7 @@ def nearest_within(xy, k, reach, cell, wanted):  # type: ignore[no-untyped-def]
     dist : (n, k) float64, their distances, inf past the last one
     """
     n = xy.shape[0]
-    items, starts, cell_keys, table_keys, table_cells, columns, _, _ = hashed_grid(xy, cell)
+    items, starts, cell_keys, table_keys, table_cells, columns, _, _, cell = hashed_grid(xy, cell)
     sorted_xy = np.empty((n, 2))
     reach2 = np.empty(n)
     sorted_wanted = np.empty(n, dtype=np.bool_)

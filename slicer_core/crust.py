@@ -26,7 +26,9 @@ HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at mos
 HEADING_REACH = 1.2  # ... or from the first vertex this many (times STRETCH) away
 NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
 SLIVER_WIDTH = 1.0  # a cycle thinner on average (2 area / perimeter) is a sliver
+FRAGMENT = 4  # a path of fewer samples is reported as stray samples, not a surface
 OPEN_SURFACE = "open surface"
+STRAY = "stray samples"
 SLIVER = "sliver"
 SELF_INTERSECTING = "self-intersecting"
 CROSSING = "crosses another ring"
@@ -44,7 +46,8 @@ class Curves:
     polylines : tuple of (m_j, 2) float64
         Open curves along the data, m_j >= 2.
     reasons : tuple of str
-        Why each polyline is open: ``"open surface"`` (the data ends), ``"sliver"``
+        Why each polyline is open: ``"open surface"`` (the data ends), ``"stray
+        samples"`` (a path of fewer than ``FRAGMENT`` samples), ``"sliver"``
         (a cycle thinner than a spacing), ``"self-intersecting"`` or ``"crosses
         another ring"`` (a cycle that is not a valid ring).
     noise_loops : int
@@ -251,7 +254,7 @@ def _curves(
             continue
         vertices = xy[members]
         if not is_cycle:
-            opened.append((vertices, OPEN_SURFACE))
+            opened.append((vertices, OPEN_SURFACE if len(members) >= FRAGMENT else STRAY))
             continue
         verdict = _cycle_verdict(vertices, float(np.median(local[members])))
         if verdict is None:

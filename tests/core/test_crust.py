@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
-from slicer_core.crust import OPEN_SURFACE, Curves, reconstruct_curves
+from slicer_core.crust import OPEN_SURFACE, STRAY, Curves, reconstruct_curves
 from slicer_core.errors import ParameterError
 
 NOISE = 0.15  # normal noise, in spacings
@@ -252,6 +252,18 @@ def test_far_noise_clump_gives_no_ring() -> None:
     assert np.hypot(*curves.rings[0].T).mean() == pytest.approx(20.0, abs=0.2)
 
 
+def test_large_coordinates_give_the_same_ring() -> None:
+    """Survey coordinates (LAS offsets) far from the origin: the same ring, moved."""
+    rng = np.random.default_rng(7)
+    points = _arc(rng, 15.0)
+    offset = np.array([512_345.0, 4_123_456.0])
+    near = reconstruct_curves(points, 1.0)
+    far = reconstruct_curves(points + offset, 1.0)
+    assert len(near.rings) == len(far.rings) == 1
+    moved = shapely.Polygon(far.rings[0] - offset)
+    assert moved.symmetric_difference(shapely.Polygon(near.rings[0])).area < 1.0
+
+
 def test_duplicated_samples_give_the_same_ring() -> None:
     rng = np.random.default_rng(7)
     points = _arc(rng, 15.0)
@@ -286,6 +298,7 @@ def test_collinear_points_are_one_polyline_in_order() -> None:
 def test_tiny_inputs(points: np.ndarray, rings: int, polylines: int) -> None:
     curves = reconstruct_curves(points, 1.0)
     assert (len(curves.rings), len(curves.polylines)) == (rings, polylines)
+    assert curves.reasons == (STRAY,) * polylines  # too few samples to be a surface
     _assert_valid(curves)
 
 
