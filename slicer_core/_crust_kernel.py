@@ -474,6 +474,34 @@ def headings(xy, adj, degree, reach, steps):  # type: ignore[no-untyped-def]
     return out
 
 
+@njit(cache=True, nogil=True)
+def path_ends(xy, adj, degree):  # type: ignore[no-untyped-def]
+    """For each end of a path, the path's other end and its length.
+
+    Returns
+    -------
+    other : (n,) int64, the other end (-1 at vertices that are no end)
+    length : (n,) float64, the length of the path along its edges (0 at others)
+    """
+    n = xy.shape[0]
+    other = np.full(n, -1, dtype=np.int64)
+    length = np.zeros(n)
+    for p in range(n):
+        if degree[p] != 1 or other[p] >= 0:
+            continue
+        previous, current, total = p, adj[p, 0], 0.0
+        while True:
+            dx, dy = xy[current, 0] - xy[previous, 0], xy[current, 1] - xy[previous, 1]
+            total += np.sqrt(dx * dx + dy * dy)
+            if degree[current] != 2:
+                break
+            following = adj[current, 0] if adj[current, 0] != previous else adj[current, 1]
+            previous, current = current, following
+        other[p], other[current] = current, p
+        length[p], length[current] = total, total
+    return other, length
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _has_heading(heading, p):  # type: ignore[no-untyped-def]
     """True when vertex ``p`` has a heading (see ``headings``)."""
@@ -491,14 +519,29 @@ def _ahead(xy, p, q, heading, cos_align):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def far_edges(xy, idx, dist, spacing, stretch, mutual_stretch, degree, heading, cos_align):  # type: ignore[no-untyped-def]
+def far_edges(  # type: ignore[no-untyped-def]
+    xy,
+    idx,
+    dist,
+    spacing,
+    stretch,
+    mutual_stretch,
+    degree,
+    heading,
+    cos_align,
+    other,
+    length,
+    share,
+):
     """Candidate edges between free vertices across a wider gap.
 
     An edge ``p-q`` between vertices of degree < 2 (``idx`` lists only such) at most
     ``stretch * max(spacing[p], spacing[q])`` long is a candidate when it continues
     the heading of each end (within the cone of cosine ``cos_align``; one end may
     have no heading, and then accepts any); one at most ``mutual_stretch`` spacings
-    long also when ``p`` and ``q`` are each other's nearest.
+    long also when ``p`` and ``q`` are each other's nearest, and up to ``stretch``
+    spacings when they are the two ends of one path at least ``share`` times longer
+    than the gap (a ring with one gap; ``other`` and ``length`` from ``path_ends``).
 
     Returns
     -------
@@ -519,7 +562,8 @@ def far_edges(xy, idx, dist, spacing, stretch, mutual_stretch, degree, heading, 
             wider = max(spacing[p], spacing[q])
             if dist[p, a] > stretch * wider:
                 continue
-            mutual = a == 0 and idx[q, 0] == p and dist[p, a] <= mutual_stretch * wider
+            closing = other[p] == q and dist[p, a] * share <= length[p]
+            mutual = a == 0 and idx[q, 0] == p and (closing or dist[p, a] <= mutual_stretch * wider)
             guided = _has_heading(heading, p) or _has_heading(heading, q)
             if mutual or (
                 guided

@@ -20,6 +20,7 @@ END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120�
 LONG = 2.0  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
 ALIGN_COSINE = float(np.cos(np.deg2rad(30.0)))  # ... within this angle of each ...
 MUTUAL = 1.2  # ... or (this many times STRETCH) between ends that are each other's nearest
+CLOSING_SHARE = 4.0  # ... or (up to LONG) the two ends of a path this many times longer
 FAR_COSINE = -0.3  # ... turning by less than about 70° at each end
 FAR_ROUNDS = 6  # rounds of wide-gap edges (each may leave two ends each other's nearest)
 HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at most) ...
@@ -82,7 +83,9 @@ def reconstruct_curves(
        clumps and gaps) leave often: an edge up to ``LONG * stretch`` spacings is
        made where it continues the heading of both ends (within 30°), or up to
        ``MUTUAL * stretch`` between two ends that are each other's nearest free
-       vertex, turning by less than about 70° at each.
+       vertex (up to ``LONG * stretch`` when they are the two ends of one path
+       ``CLOSING_SHARE`` times longer than the gap), turning by less than about
+       70° at each.
 
     No other edge is longer than ``stretch`` local spacings (the larger of its two
     ends), so missing data is not bridged: its ends stay ends of open polylines.
@@ -228,8 +231,20 @@ def _graph(
         heading = _crust_kernel.headings(
             xy, adj, degree, HEADING_REACH * stretch * local, HEADING_STEPS
         )
+        other, length = _crust_kernel.path_ends(xy, adj, degree)
         edges, lengths = _crust_kernel.far_edges(
-            xy, far_idx, far_dist, local, longest, MUTUAL * stretch, degree, heading, ALIGN_COSINE
+            xy,
+            far_idx,
+            far_dist,
+            local,
+            longest,
+            MUTUAL * stretch,
+            degree,
+            heading,
+            ALIGN_COSINE,
+            other,
+            length,
+            CLOSING_SHARE,
         )
         _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, FAR_COSINE)
         if int(degree.sum()) == edges_before:
