@@ -226,6 +226,19 @@ def test_a_wider_gap_off_the_curve_is_not_bridged() -> None:
 
 
 @pytest.mark.parametrize("seed", range(5))
+def test_small_ring_with_one_wider_gap_is_closed(seed: int) -> None:
+    """A leg's section: 7.5 spacings missing of 44, the chord 31° off both headings."""
+    rng = np.random.default_rng(seed)
+    radius, gap = 7.0, 7.5
+    sweep = 2.0 * math.pi - gap / radius
+    points = _arc(rng, radius, start=gap / radius / 2.0, sweep=sweep, noise=0.05)
+    curves = reconstruct_curves(points, 1.0)
+    _assert_valid(curves)
+    assert len(curves.rings) == 1
+    assert curves.polylines == ()
+
+
+@pytest.mark.parametrize("seed", range(5))
 def test_randomly_spaced_samples_make_one_ring(seed: int) -> None:
     """Virtual-edge samples come in clumps and gaps (exponential gaps, mean 0.8 spacing)."""
     rng = np.random.default_rng(seed)
