@@ -611,6 +611,40 @@ def join_shortest(xy, edges, lengths, adj, degree, cos_limit):  # type: ignore[n
             degree[q] += 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _turns_little(xy, adj, degree, heading, p, q, cos_limit):  # type: ignore[no-untyped-def]
+    """True when going on from end ``p`` to ``q`` turns by less than ``acos(-cos_limit)``.
+
+    The turn is measured from ``p``'s last edge, or else from its heading (so that a
+    stray last vertex does not stop the curve); a vertex alone always may.
+    """
+    if degree[p] == 0:
+        return True
+    dx, dy = xy[q, 0] - xy[p, 0], xy[q, 1] - xy[p, 1]
+    norm = np.sqrt(dx * dx + dy * dy)
+    if _turns_back(xy, p, adj[p, 0], q, cos_limit):
+        return True
+    return _has_heading(heading, p) and heading[p, 0] * dx + heading[p, 1] * dy > -cos_limit * norm
+
+
+@njit(cache=True, nogil=True)
+def join_along(xy, edges, lengths, adj, degree, heading, cos_limit):  # type: ignore[no-untyped-def]
+    """As ``join_shortest``, the turn at each end measured as in ``_turns_little``."""
+    for e in np.argsort(lengths):
+        p, q = edges[e, 0], edges[e, 1]
+        if p == q or degree[p] >= 2 or degree[q] >= 2 or adj[p, 0] == q:
+            continue
+        if _turns_little(xy, adj, degree, heading, p, q, cos_limit) and _turns_little(
+            xy, adj, degree, heading, q, p, cos_limit
+        ):
+            adj[p, degree[p]] = q
+            degree[p] += 1
+            adj[q, degree[q]] = p
+            degree[q] += 1
+            heading[p, 0] = heading[p, 1] = 0.0  # no longer an end
+            heading[q, 0] = heading[q, 1] = 0.0
+
+
 @njit(cache=True, nogil=True)
 def _walk(adj, first, visited, order, at):  # type: ignore[no-untyped-def]
     """Follow the graph from ``first`` until an end or back at ``first``; returns the new ``at``."""

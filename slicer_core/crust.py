@@ -246,7 +246,7 @@ def _graph(
             length,
             CLOSING_SHARE,
         )
-        _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, FAR_COSINE)
+        _crust_kernel.join_along(xy, edges, lengths, adj, degree, heading, FAR_COSINE)
         if int(degree.sum()) == edges_before:
             break
     return adj, degree
