@@ -502,6 +502,33 @@ def path_ends(xy, adj, degree):  # type: ignore[no-untyped-def]
     return other, length
 
 
+@njit(cache=True, nogil=True)
+def end_spacing(xy, adj, degree, steps):  # type: ignore[no-untyped-def]
+    """The mean length of the last ``steps`` edges (at most) of each path's end.
+
+    Returns
+    -------
+    (n,) float64, 0 where a vertex is no end or its path has fewer than 2 edges
+    """
+    n = xy.shape[0]
+    out = np.zeros(n)
+    for p in range(n):
+        if degree[p] != 1:
+            continue
+        previous, current, total, taken = p, adj[p, 0], 0.0, 0
+        while True:
+            dx, dy = xy[current, 0] - xy[previous, 0], xy[current, 1] - xy[previous, 1]
+            total += np.sqrt(dx * dx + dy * dy)
+            taken += 1
+            if taken >= steps or degree[current] != 2:
+                break
+            following = adj[current, 0] if adj[current, 0] != previous else adj[current, 1]
+            previous, current = current, following
+        if taken >= 2:
+            out[p] = total / taken
+    return out
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _has_heading(heading, p):  # type: ignore[no-untyped-def]
     """True when vertex ``p`` has a heading (see ``headings``)."""
@@ -643,6 +670,41 @@ def join_along(xy, edges, lengths, adj, degree, heading, cos_limit):  # type: ig
             degree[q] += 1
             heading[p, 0] = heading[p, 1] = 0.0  # no longer an end
             heading[q, 0] = heading[q, 1] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def drop_fragments(adj, degree, smallest):  # type: ignore[no-untyped-def]
+    """Cut the paths of fewer than ``smallest`` vertices apart (in place).
+
+    Returns
+    -------
+    (n,) bool, False at the vertices of those paths (and at lone vertices)
+    """
+    n = adj.shape[0]
+    alive = np.ones(n, dtype=np.bool_)
+    members = np.empty(smallest, dtype=np.int64)
+    for p in range(n):
+        if degree[p] == 0:
+            alive[p] = False
+            continue
+        if degree[p] != 1 or not alive[p]:
+            continue
+        previous, current, count = -1, p, 0
+        while count < smallest:
+            members[count] = current
+            count += 1
+            following = adj[current, 0] if adj[current, 0] != previous else adj[current, 1]
+            if following < 0 or (degree[current] == 1 and previous >= 0):
+                break
+            previous, current = current, following
+        if count >= smallest:
+            continue
+        for a in range(count):
+            v = members[a]
+            alive[v] = False
+            degree[v] = 0
+            adj[v, 0] = adj[v, 1] = -1
+    return alive
 
 
 @njit(cache=True, nogil=True)

@@ -27,9 +27,8 @@ HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at mos
 HEADING_REACH = 1.2  # ... or from the first vertex this many (times STRETCH) away
 NOISE_AREA = 2.0  # a cycle of less area than this many squared spacings is a noise loop
 SLIVER_WIDTH = 1.0  # a cycle thinner on average (2 area / perimeter) is a sliver
-FRAGMENT = 4  # a path of fewer samples is reported as stray samples, not a surface
+FRAGMENT = 4  # a path of fewer samples is strays, dropped
 OPEN_SURFACE = "open surface"
-STRAY = "stray samples"
 SLIVER = "sliver"
 SELF_INTERSECTING = "self-intersecting"
 CROSSING = "crosses another ring"
@@ -47,18 +46,21 @@ class Curves:
     polylines : tuple of (m_j, 2) float64
         Open curves along the data, m_j >= 2.
     reasons : tuple of str
-        Why each polyline is open: ``"open surface"`` (the data ends), ``"stray
-        samples"`` (a path of fewer than ``FRAGMENT`` samples), ``"sliver"``
+        Why each polyline is open: ``"open surface"`` (the data ends), ``"sliver"``
         (a cycle thinner than a spacing), ``"self-intersecting"`` or ``"crosses
         another ring"`` (a cycle that is not a valid ring).
     noise_loops : int
         Tiny cycles (area of about a squared spacing) dropped as noise.
+    unused : int
+        Samples (after merging) on no returned curve: lone ones, paths of fewer
+        than ``FRAGMENT`` (strays) and noise loops.
     """
 
     rings: tuple[NDArray[np.float64], ...]
     polylines: tuple[NDArray[np.float64], ...]
     reasons: tuple[str, ...]
     noise_loops: int = 0
+    unused: int = 0
 
 
 def reconstruct_curves(
@@ -101,7 +103,7 @@ def reconstruct_curves(
     stretch : float
         Longest edge in any direction, in local spacings (see step 4 for the rest).
     merge : float
-        Merge radius, in local spacings.
+        Merge radius, in stated spacings.
 
     Returns
     -------
@@ -117,15 +119,16 @@ def reconstruct_curves(
     """
     xy, local = _validated(points, spacing, stretch, merge)
     if len(xy) < 2:
-        return Curves((), (), ())
+        return Curves((), (), (), unused=len(xy))
     cell = stretch * float(np.median(local))
     idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
+    stated = local
     local = _raised(xy, local, idx, dist, stretch * SEARCH, cell)
     xy = _crust_kernel.project_to_lines(xy, idx, dist, FIT * local)
     idx, dist = _crust_kernel.resorted(xy, idx)
-    xy, local = _merged(xy, local, idx, dist, merge)
+    xy, local, stated = _merged(xy, local, stated, idx, dist, merge * stated)
     idx, dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, stretch * local, cell, _all(xy))
-    adj, degree = _graph(xy, local, idx, dist, stretch, cell)
+    adj, degree = _graph(xy, local, stated, idx, dist, stretch, cell)
     order, starts, closed = _crust_kernel.components(adj, degree)
     return _curves(xy, local, order, starts, closed)
 
@@ -185,24 +188,31 @@ def _raised(
 def _merged(
     xy: NDArray[np.float64],
     local: NDArray[np.float64],
+    stated: NDArray[np.float64],
     idx: NDArray[np.int64],
     dist: NDArray[np.float64],
-    merge: float,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Samples within ``merge`` spacings of a cluster's first one, averaged."""
-    labels, count = _crust_kernel.merge_labels(idx, dist, merge * local)
+    radius: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Samples within ``radius`` of a cluster's first one, averaged (with their spacings).
+
+    The radius comes from the stated spacing: the measured one is about the gaps
+    between samples, and doubles at the end of a curve.
+    """
+    labels, count = _crust_kernel.merge_labels(idx, dist, radius)
     members = np.bincount(labels, minlength=count).astype(np.float64)
     centres = np.stack(
         [np.bincount(labels, weights=xy[:, a], minlength=count) / members for a in (0, 1)],
         axis=1,
     )
     spacings = np.bincount(labels, weights=local, minlength=count) / members
-    return np.ascontiguousarray(centres), spacings
+    stated = np.bincount(labels, weights=stated, minlength=count) / members
+    return np.ascontiguousarray(centres), spacings, stated
 
 
 def _graph(
     xy: NDArray[np.float64],
     local: NDArray[np.float64],
+    stated: NDArray[np.float64],
     idx: NDArray[np.int64],
     dist: NDArray[np.float64],
     stretch: float,
@@ -220,12 +230,37 @@ def _graph(
     _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, 0.0)
     edges, lengths = _crust_kernel.endpoint_edges(xy, idx, dist, local, stretch, adj, degree)
     _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, END_COSINE)
+    _wide_gaps(xy, local, stated, adj, degree, np.ones(len(xy), dtype=np.bool_), stretch, cell)
+    # Paths of a few samples are strays (scatter near sharp features, outliers):
+    # without them in the way, the ends of the real curves may find each other.
+    alive = _crust_kernel.drop_fragments(adj, degree, FRAGMENT)
+    _wide_gaps(xy, local, stated, adj, degree, alive, stretch, cell)
+    return adj, degree
+
+
+def _wide_gaps(
+    xy: NDArray[np.float64],
+    local: NDArray[np.float64],
+    stated: NDArray[np.float64],
+    adj: NDArray[np.int64],
+    degree: NDArray[np.int64],
+    alive: NDArray[np.bool_],
+    stretch: float,
+    cell: float,
+) -> None:
+    """Join free ends across wider gaps, in rounds (in place; see ``far_edges``).
+
+    At the end of a path the measured spacing doubles (its neighbours all lie on
+    one side): there the mean length of the path's last edges is taken instead.
+    """
+    longest = LONG * stretch
     for _ in range(FAR_ROUNDS):
-        free = degree < 2
+        free = (degree < 2) & alive
         edges_before = int(degree.sum())
         if free.sum() < 2:
             break
-        longest = LONG * stretch
+        along = _crust_kernel.end_spacing(xy, adj, degree, HEADING_STEPS)
+        local = np.where(along > 0.0, np.maximum(stated, along), local)
         reach = np.where(free, longest * local, 0.0)
         far_idx, far_dist = _crust_kernel.nearest_within(xy, NEIGHBOURS, reach, cell, free)
         heading = _crust_kernel.headings(
@@ -249,7 +284,6 @@ def _graph(
         _crust_kernel.join_along(xy, edges, lengths, adj, degree, heading, FAR_COSINE)
         if int(degree.sum()) == edges_before:
             break
-    return adj, degree
 
 
 def _curves(
@@ -269,7 +303,7 @@ def _curves(
             continue
         vertices = xy[members]
         if not is_cycle:
-            opened.append((vertices, OPEN_SURFACE if len(members) >= FRAGMENT else STRAY))
+            opened.append((vertices, OPEN_SURFACE))
             continue
         verdict = _cycle_verdict(vertices, float(np.median(local[members])))
         if verdict is None:
@@ -280,11 +314,13 @@ def _curves(
             opened.append((_opened(vertices), verdict))
     rings, demoted = _valid_rings(rings)
     opened.extend(demoted)
+    used = sum(len(r) for r in rings) + sum(len(p) for p, _ in opened)
     return Curves(
         tuple(rings),
         tuple(p for p, _ in opened),
         tuple(r for _, r in opened),
         noise,
+        len(xy) - used,
     )
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
-from slicer_core.crust import OPEN_SURFACE, STRAY, Curves, reconstruct_curves
+from slicer_core.crust import OPEN_SURFACE, Curves, reconstruct_curves
 from slicer_core.errors import ParameterError
 
 NOISE = 0.15  # normal noise, in spacings
@@ -297,22 +297,41 @@ def test_collinear_points_are_one_polyline_in_order() -> None:
 
 
 @pytest.mark.parametrize(
-    ("points", "rings", "polylines"),
+    ("points", "unused"),
     [
-        (np.zeros((0, 2)), 0, 0),
-        (np.array([[1.0, 2.0]]), 0, 0),
-        (np.array([[0.0, 0.0], [1.0, 0.0]]), 0, 1),
-        (np.array([[0.0, 0.0], [10.0, 0.0]]), 0, 0),  # farther apart than the stretch
-        (np.array([[0.0, 0.0], [0.0, 0.0]]), 0, 0),  # duplicates merge into one point
-        (np.array([[0.0, 0.0], [np.nan, 1.0], [1.0, 0.0]]), 0, 1),  # NaN rows ignored
+        (np.zeros((0, 2)), 0),
+        (np.array([[1.0, 2.0]]), 1),
+        (np.array([[0.0, 0.0], [1.0, 0.0]]), 2),
+        (np.array([[0.0, 0.0], [10.0, 0.0]]), 2),
+        (np.array([[0.0, 0.0], [0.0, 0.0]]), 1),  # duplicates merge into one sample
+        (np.array([[0.0, 0.0], [np.nan, 1.0], [1.0, 0.0]]), 2),  # NaN rows ignored
+        (np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.1]]), 3),
     ],
-    ids=["empty", "one", "two", "two far", "two duplicates", "nan"],
+    ids=["empty", "one", "two", "two far", "two duplicates", "nan", "three"],
 )
-def test_tiny_inputs(points: np.ndarray, rings: int, polylines: int) -> None:
+def test_tiny_inputs_make_no_curve(points: np.ndarray, unused: int) -> None:
+    """Fewer than four samples are strays, not a section nor a surface: counted, dropped."""
     curves = reconstruct_curves(points, 1.0)
-    assert (len(curves.rings), len(curves.polylines)) == (rings, polylines)
-    assert curves.reasons == (STRAY,) * polylines  # too few samples to be a surface
-    _assert_valid(curves)
+    assert curves == Curves((), (), (), unused=unused)
+
+
+def test_four_samples_in_a_row_are_an_open_curve() -> None:
+    points = np.c_[np.arange(4.0), np.zeros(4)]
+    curves = reconstruct_curves(points, 1.0)
+    assert curves.rings == ()
+    assert len(curves.polylines) == 1
+    assert curves.reasons == (OPEN_SURFACE,)
+    assert curves.unused == 0
+
+
+def test_stray_samples_are_dropped_and_counted() -> None:
+    rng = np.random.default_rng(9)
+    strays = np.array([[40.0, 0.0], [41.0, 0.0], [-40.0, 5.0]])
+    points = np.vstack([_arc(rng, 20.0), strays])
+    curves = reconstruct_curves(points, 1.0)
+    assert len(curves.rings) == 1
+    assert curves.polylines == ()
+    assert curves.unused == 3
 
 
 @pytest.mark.parametrize(
