@@ -14,7 +14,7 @@ from slicer_core.errors import ParameterError
 NEIGHBOURS = 6  # nearest samples considered per sample
 SEARCH = 3.0  # a sample alone within STRETCH looks this many times farther (to measure it)
 FIT = 2.0  # each sample is moved onto the line fitted within this many spacings ...
-MERGE = 0.7  # ... and those then closer than this many local spacings averaged into one
+MERGE = 0.7  # ... and those then closer than this many stated spacings averaged into one
 STRETCH = 4.0  # no edge longer than this many local spacings (the larger of its two ends)
 END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120° ...
 LONG = 2.0  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
@@ -44,7 +44,7 @@ class Curves:
         Closed curves, simple, pairwise disjoint, counter-clockwise, the first vertex
         not repeated at the end.
     polylines : tuple of (m_j, 2) float64
-        Open curves along the data, m_j >= 2.
+        Open curves along the data, m_j >= FRAGMENT.
     reasons : tuple of str
         Why each polyline is open: ``"open surface"`` (the data ends), ``"sliver"``
         (a cycle thinner than a spacing), ``"self-intersecting"`` or ``"crosses
@@ -74,7 +74,7 @@ def reconstruct_curves(
 
     1. Each sample is moved onto the line fitted to its neighbours (a one-step
        moving-least-squares projection, against noise), then samples closer than
-       ``merge`` local spacings are averaged (duplicates, clumps).
+       ``merge`` stated spacings are averaged (duplicates, clumps).
     2. NN-crust (Dey and Kumar 1999): each sample is joined to its nearest
        neighbour and to its half-neighbour, the nearest sample more than 90° away
        from that neighbour. Edges are added shortest first, and only while both ends
@@ -87,12 +87,14 @@ def reconstruct_curves(
        ``MUTUAL * stretch`` between two ends that are each other's nearest free
        vertex (up to ``LONG * stretch`` when they are the two ends of one path
        ``CLOSING_SHARE`` times longer than the gap), turning by less than about
-       70° at each.
+       70° at each. Paths of fewer than ``FRAGMENT`` samples are then dropped as
+       strays (scatter near sharp features, outliers) and step 4 is run again.
 
     No other edge is longer than ``stretch`` local spacings (the larger of its two
     ends), so missing data is not bridged: its ends stay ends of open polylines.
     The local spacing is the stated one, raised where the samples are sparser (the
-    median of the mean gaps measured around a sample).
+    median of the mean gaps measured around a sample; at the end of a path, the
+    mean length of its last edges).
 
     Parameters
     ----------
