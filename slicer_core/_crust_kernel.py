@@ -407,8 +407,8 @@ def crust_edges(xy, idx, dist, spacing, stretch):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True, nogil=True)
-def endpoint_edges(xy, idx, dist, spacing, stretch, adj, degree):  # type: ignore[no-untyped-def]
-    """Candidate edges between vertices of degree < 2 that are near each other.
+def endpoint_edges(xy, idx, dist, spacing, stretch, degree, alive):  # type: ignore[no-untyped-def]
+    """Candidate edges between live vertices of degree < 2 that are near each other.
 
     Returns
     -------
@@ -416,21 +416,18 @@ def endpoint_edges(xy, idx, dist, spacing, stretch, adj, degree):  # type: ignor
     lengths : (e,) float64
     """
     n, k = idx.shape
-    total = 0
-    for p in range(n):
-        if degree[p] < 2:
-            total += k
-    edges = np.empty((total, 2), dtype=np.int64)
-    lengths = np.empty(total)
+    free = (degree < 2) & alive
+    edges = np.empty((int(free.sum()) * k, 2), dtype=np.int64)
+    lengths = np.empty(edges.shape[0])
     e = 0
     for p in range(n):
-        if degree[p] >= 2:
+        if not free[p]:
             continue
         for a in range(k):
             q = idx[p, a]
             if q < 0:
                 break
-            if degree[q] < 2 and dist[p, a] <= stretch * max(spacing[p], spacing[q]):
+            if free[q] and dist[p, a] <= stretch * max(spacing[p], spacing[q]):
                 edges[e, 0], edges[e, 1], lengths[e] = p, q, dist[p, a]
                 e += 1
     return edges[:e], lengths[:e]

@@ -88,7 +88,7 @@ def reconstruct_curves(
        vertex (up to ``LONG * stretch`` when they are the two ends of one path
        ``CLOSING_SHARE`` times longer than the gap), turning by less than about
        70° at each. Paths of fewer than ``FRAGMENT`` samples are then dropped as
-       strays (scatter near sharp features, outliers) and step 4 is run again.
+       strays (scatter near sharp features, outliers) and steps 3 and 4 run again.
 
     No other edge is longer than ``stretch`` local spacings (the larger of its two
     ends), so missing data is not bridged: its ends stay ends of open polylines.
@@ -230,13 +230,15 @@ def _graph(
     degree = np.zeros(len(xy), dtype=np.int64)
     edges, lengths = _crust_kernel.crust_edges(xy, idx, dist, local, stretch)
     _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, 0.0)
-    edges, lengths = _crust_kernel.endpoint_edges(xy, idx, dist, local, stretch, adj, degree)
-    _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, END_COSINE)
-    _wide_gaps(xy, local, stated, adj, degree, np.ones(len(xy), dtype=np.bool_), stretch, cell)
-    # Paths of a few samples are strays (scatter near sharp features, outliers):
-    # without them in the way, the ends of the real curves may find each other.
-    alive = _crust_kernel.drop_fragments(adj, degree, FRAGMENT)
-    _wide_gaps(xy, local, stated, adj, degree, alive, stretch, cell)
+    alive = np.ones(len(xy), dtype=np.bool_)
+    for again in (False, True):
+        if again:
+            # Paths of a few samples are strays (scatter near sharp features,
+            # outliers): without them in the way, the real curves' ends may meet.
+            alive = _crust_kernel.drop_fragments(adj, degree, FRAGMENT)
+        edges, lengths = _crust_kernel.endpoint_edges(xy, idx, dist, local, stretch, degree, alive)
+        _crust_kernel.join_shortest(xy, edges, lengths, adj, degree, END_COSINE)
+        _wide_gaps(xy, local, stated, adj, degree, alive, stretch, cell)
     return adj, degree
 
 
