@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -12,6 +13,67 @@ from slicer_core._jit import njit
 CLOSED = 0
 STALLED = 1
 STEP_LIMIT = 2
+
+# Compile time: numba compiles a helper once for each argument type it meets, and a
+# loop variable that starts as a constant (``count = 0``) is first typed as that
+# literal, so such variables passed to helpers start as ``np.int64(0)`` instead; the
+# smallest helpers are inlined into their callers (``inline="always"``).
+
+# The walk's spatial index, one record passed to every helper (arrays written in place).
+# Points: cell ``c = i * ny + j`` holds ``cell_points[cell_start[c]:cell_start[c + 1]]``;
+# ``point_cell`` is each point's cell and ``free_in_cell`` counts its unused points.
+# Segments: segment ``s`` joins ``seg_a[s]`` and ``seg_b[s]`` (path[s] and path[s + 1])
+# and is ``alive`` while both are on the path; the segments whose bounding box covers a
+# cell are a linked list from ``head[c]`` through ``entry_next``, naming ``entry_seg``,
+# ``entries[0]`` entries in all.
+_Grid = namedtuple(
+    "_Grid",
+    [
+        "x0",
+        "y0",
+        "cell",
+        "nx",
+        "ny",
+        "cell_start",
+        "cell_points",
+        "point_cell",
+        "free_in_cell",
+        "head",
+        "entry_next",
+        "entry_seg",
+        "entries",
+        "seg_a",
+        "seg_b",
+        "alive",
+    ],
+)
+
+# The walk's state and parameters: the points, the seed and its first heading (-1: -y,
+# 1: +y), the path and the points used, the lazily built table of each point's K
+# nearest within r (``near_count`` -1 until built), scratch candidates, and the rows
+# (point, squared distance, angle) of the wide search.
+_Walk = namedtuple(
+    "_Walk",
+    [
+        "pts",
+        "seed",
+        "heading",
+        "k",
+        "max_step",
+        "stop2",
+        "far2",
+        "min_turn",
+        "path",
+        "used",
+        "near_idx",
+        "near_count",
+        "near_d2",
+        "scratch_idx",
+        "scratch_ang",
+        "wide",
+        "no_rows",
+    ],
+)
 
 
 @njit(cache=True, nogil=True)
@@ -48,30 +110,29 @@ def _segments_touch(pts, a, b, c, d):  # type: ignore[no-untyped-def]
     return d4 == 0 and _on_segment(ax, ay, bx, by, dx, dy)
 
 
-@njit(cache=True, nogil=True)
-def _cell_range(pts, a, b, x0, y0, cell, nx, ny):  # type: ignore[no-untyped-def]
-    i0 = int((min(pts[a, 0], pts[b, 0]) - x0) / cell)
-    i1 = int((max(pts[a, 0], pts[b, 0]) - x0) / cell)
-    j0 = int((min(pts[a, 1], pts[b, 1]) - y0) / cell)
-    j1 = int((max(pts[a, 1], pts[b, 1]) - y0) / cell)
-    return max(i0, 0), min(i1, nx - 1), max(j0, 0), min(j1, ny - 1)
+@njit(cache=True, nogil=True, inline="always")
+def _cell_range(pts, a, b, grid):  # type: ignore[no-untyped-def]
+    """The cells (i0, i1, j0, j1, inclusive) covered by the bounding box of segment a-b."""
+    i0 = int((min(pts[a, 0], pts[b, 0]) - grid.x0) / grid.cell)
+    i1 = int((max(pts[a, 0], pts[b, 0]) - grid.x0) / grid.cell)
+    j0 = int((min(pts[a, 1], pts[b, 1]) - grid.y0) / grid.cell)
+    j1 = int((max(pts[a, 1], pts[b, 1]) - grid.y0) / grid.cell)
+    return max(i0, 0), min(i1, grid.nx - 1), max(j0, 0), min(j1, grid.ny - 1)
 
 
 @njit(cache=True, nogil=True)
-def _edge_is_free(pts, p, q, grid, segments):  # type: ignore[no-untyped-def]
+def _edge_is_free(pts, p, q, grid):  # type: ignore[no-untyped-def]
     """True when edge p-q touches no alive path segment (except at its own ends)."""
-    x0, y0, cell, nx, ny, head, entry_next, entry_seg = grid
-    seg_a, seg_b, alive = segments
-    i0, i1, j0, j1 = _cell_range(pts, p, q, x0, y0, cell, nx, ny)
+    i0, i1, j0, j1 = _cell_range(pts, p, q, grid)
     for ci in range(i0, i1 + 1):
         for cj in range(j0, j1 + 1):
-            e = head[ci * ny + cj]
+            e = grid.head[ci * grid.ny + cj]
             while e >= 0:
-                s = entry_seg[e]
-                e = entry_next[e]
-                if not alive[s]:
+                s = grid.entry_seg[e]
+                e = grid.entry_next[e]
+                if not grid.alive[s]:
                     continue
-                a, b = seg_a[s], seg_b[s]
+                a, b = grid.seg_a[s], grid.seg_b[s]
                 if a == p or b == p or a == q or b == q:  # noqa: SIM109 (numba)
                     continue
                 if _segments_touch(pts, p, q, a, b):
@@ -103,7 +164,7 @@ def _gather(pts, cur, c, radius, bx, by, wide, count):  # type: ignore[no-untype
 
 
 @njit(cache=True, nogil=True)
-def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive, wide):  # type: ignore[no-untyped-def]
+def _first_free(pts, cur, idx, ang, count, grid, wide):  # type: ignore[no-untyped-def]
     """The candidate of smallest angle whose edge from cur crosses no path segment, or -1.
 
     ``idx[:count]``, ``ang[:count]`` are the candidates (both are reordered): point
@@ -119,7 +180,7 @@ def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive, wide):  # 
                 best = j
         c = idx[best]
         point = int(wide[c, 0]) if rows else c
-        if _edge_is_free(pts, cur, point, grid, (seg_a, seg_b, alive)):
+        if _edge_is_free(pts, cur, point, grid):
             return c
         if rows:
             wide[c, 2] = -1.0
@@ -130,20 +191,21 @@ def _first_free(pts, cur, idx, ang, count, grid, seg_a, seg_b, alive, wide):  # 
 
 
 @njit(cache=True, nogil=True)
-def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, out_d2):  # type: ignore[no-untyped-def]
+def _nearest(pts, cur, k, radius, grid, out_idx, out_d2):  # type: ignore[no-untyped-def]
     """The ``k`` points nearest ``cur`` within ``radius`` (<= cell), nearest first.
 
     Fills ``out_idx[:count]`` (ties: lower index first) and returns ``count``.
     """
     count = 0
     r2 = radius * radius
-    gi = int((pts[cur, 0] - x0) / cell)
-    gj = int((pts[cur, 1] - y0) / cell)
+    gi = int((pts[cur, 0] - grid.x0) / grid.cell)
+    gj = int((pts[cur, 1] - grid.y0) / grid.cell)
+    nx, ny = grid.nx, grid.ny
     for ci in range(max(gi - 1, 0), min(gi + 1, nx - 1) + 1):
         for cj in range(max(gj - 1, 0), min(gj + 1, ny - 1) + 1):
             cell_id = ci * ny + cj
-            for e in range(start[cell_id], start[cell_id + 1]):
-                c = items[e]
+            for e in range(grid.cell_start[cell_id], grid.cell_start[cell_id + 1]):
+                c = grid.cell_points[e]
                 if c == cur:
                     continue
                 dx = pts[c, 0] - pts[cur, 0]
@@ -170,14 +232,302 @@ def _nearest(pts, cur, k, radius, x0, y0, cell, nx, ny, start, items, out_idx, o
     return count
 
 
-@njit(cache=True, nogil=True)
-def _ensure_nearest(pts, p, k, radius, points_grid, near_idx, near_count, near_d2):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, inline="always")
+def _ensure_nearest(walk, grid, p):  # type: ignore[no-untyped-def]
     """Fill row ``p`` of the lazily built neighbour table unless it is filled already."""
-    if near_count[p] < 0:
-        x0, y0, cell, nx, ny, start, items = points_grid
-        near_count[p] = _nearest(
-            pts, p, k, radius, x0, y0, cell, nx, ny, start, items, near_idx[p], near_d2
+    if walk.near_count[p] < 0:
+        walk.near_count[p] = _nearest(
+            walk.pts, p, walk.k, walk.max_step, grid, walk.near_idx[p], walk.near_d2
         )
+
+
+@njit(cache=True, nogil=True)
+def _new_grid(pts, cell):  # type: ignore[no-untyped-def]
+    """The grid record of ``pts`` with cells of size ``cell``: no point used, no segment."""
+    m = pts.shape[0]
+    x0 = pts[:, 0].min()
+    y0 = pts[:, 1].min()
+    nx = int((pts[:, 0].max() - x0) / cell) + 1
+    ny = int((pts[:, 1].max() - y0) / cell) + 1
+    cell_start, cell_points = bucket_points(pts, x0, y0, cell, nx, ny)
+    point_cell = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        ci, cj = cell_of(pts[i, 0], pts[i, 1], x0, y0, cell, nx, ny)
+        point_cell[i] = ci * ny + cj
+    cap = 4 * m + 16
+    return _Grid(
+        x0,
+        y0,
+        cell,
+        nx,
+        ny,
+        cell_start,
+        cell_points,
+        point_cell,
+        np.diff(cell_start),
+        np.full(nx * ny, -1, dtype=np.int64),
+        np.empty(cap, dtype=np.int64),
+        np.empty(cap, dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+        np.empty(m + 1, dtype=np.int64),
+        np.empty(m + 1, dtype=np.int64),
+        np.zeros(m + 1, dtype=np.bool_),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _new_walk(pts, grid, k_first, max_step, stop_distance, min_turn, start, far):  # type: ignore[no-untyped-def]
+    """The walk record: seed and first heading, ``far`` resolved, empty path (see ``trace``)."""
+    m = pts.shape[0]
+    # Seed: minimum x (ties: maximum y, so tied points lie straight ahead).
+    seed = 0
+    for i in range(1, m):
+        if pts[i, 0] < pts[seed, 0] or (pts[i, 0] == pts[seed, 0] and pts[i, 1] > pts[seed, 1]):
+            seed = i
+    heading = -1.0
+    if start >= 0:
+        seed = start
+        heading = 1.0
+    # The walk may return to the seed only after reaching half the class's extent: an
+    # outer boundary passes through the extreme points, at least that far away.
+    if far < 0.0:
+        far = 0.49 * max(pts[:, 0].max() - grid.x0, pts[:, 1].max() - grid.y0)
+    far2 = max(far * far, 4.0 * stop_distance * stop_distance)
+    k = max(min(k_first, m - 1), 1)
+    wide = np.empty((m + 1, 3), dtype=np.float64)
+    return _Walk(
+        pts,
+        seed,
+        heading,
+        k,
+        max_step,
+        stop_distance * stop_distance,
+        far2,
+        min_turn,
+        np.empty(m, dtype=np.int64),
+        np.zeros(m, dtype=np.bool_),
+        np.empty((m, k), dtype=np.int64),
+        np.full(m, -1, dtype=np.int64),
+        np.empty(k, dtype=np.float64),
+        np.empty(m, dtype=np.int64),
+        np.empty(m, dtype=np.float64),
+        wide,
+        wide[:0],
+    )
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _use(walk, grid, p):  # type: ignore[no-untyped-def]
+    """Mark point p used (its cell has one unused point fewer), unless it is already."""
+    if not walk.used[p]:
+        walk.used[p] = True
+        grid.free_in_cell[grid.point_cell[p]] -= 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _frame(walk, length):  # type: ignore[no-untyped-def]
+    """-e1 at the path's last point, the direction angles are measured from, through e2."""
+    pts, path = walk.pts, walk.path
+    cur = path[length - 1]
+    # e1 from the latest path point at least epsilon away: steps inside a clump of
+    # near-coincident points would give a meaningless frame.
+    ex, ey = 0.0, 0.0
+    back = length - 2
+    while back >= 0:
+        ex = pts[cur, 0] - pts[path[back], 0]
+        ey = pts[cur, 1] - pts[path[back], 1]
+        if ex * ex + ey * ey > walk.stop2:
+            break
+        back -= 1
+    if back < 0:
+        ex, ey = 0.0, walk.heading  # a virtual previous point: first heading -y (or +y)
+    norm = math.sqrt(ex * ex + ey * ey)
+    return -ex / norm, -ey / norm
+
+
+@njit(cache=True, nogil=True)
+def _near_step(walk, grid, cur, bx, by, seed_ok):  # type: ignore[no-untyped-def]
+    """The free step of smallest angle to one of cur's K nearest within r, or -1.
+
+    Candidates are the unused points (and the seed once it may close), hairpins (angles
+    below ``min_turn`` either way) excluded.
+    """
+    pts, used, seed, min_turn = walk.pts, walk.used, walk.seed, walk.min_turn
+    count = np.int64(0)
+    for j in range(walk.near_count[cur]):
+        c = walk.near_idx[cur, j]
+        if (c == seed and seed_ok) or not used[c]:
+            angle = _angle(pts, cur, c, bx, by)
+            if min_turn <= angle <= 2.0 * math.pi - min_turn:
+                walk.scratch_idx[count] = c
+                walk.scratch_ang[count] = angle
+                count += 1
+    return _first_free(pts, cur, walk.scratch_idx, walk.scratch_ang, count, grid, walk.no_rows)
+
+
+@njit(cache=True, nogil=True)
+def _gather_cells(walk, grid, cur, done, span, bx, by, count):  # type: ignore[no-untyped-def]
+    """Add to ``wide`` the unused points within 8 r in the cells ``done < d <= span`` away.
+
+    ``d`` is the Chebyshev distance in cells from cur's cell; cells whose points are all
+    used are skipped. Returns the new row count.
+    """
+    pts, used = walk.pts, walk.used
+    reach = walk.max_step * 8.0
+    gi = int((pts[cur, 0] - grid.x0) / grid.cell)
+    gj = int((pts[cur, 1] - grid.y0) / grid.cell)
+    ny = grid.ny
+    for ci in range(max(gi - span, 0), min(gi + span, grid.nx - 1) + 1):
+        for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
+            if max(abs(ci - gi), abs(cj - gj)) <= done:
+                continue
+            cell_id = ci * ny + cj
+            if grid.free_in_cell[cell_id] == 0:
+                continue
+            for e in range(grid.cell_start[cell_id], grid.cell_start[cell_id + 1]):
+                c = grid.cell_points[e]
+                if not used[c]:
+                    count = _gather(pts, cur, c, reach, bx, by, walk.wide, count)
+    return count
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _admissible_rows(walk, count, radius, hairpins):  # type: ignore[no-untyped-def]
+    """Copy the rows of ``wide`` within radius (not known to cross) into the scratch.
+
+    Hairpins are kept only when ``hairpins``. Returns how many rows were kept.
+    """
+    wide, min_turn = walk.wide, walk.min_turn
+    kept = np.int64(0)
+    for j in range(count):
+        angle = wide[j, 2]
+        if wide[j, 1] > radius * radius or angle < 0.0:
+            continue
+        if not hairpins and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
+            continue
+        walk.scratch_idx[kept] = j
+        walk.scratch_ang[kept] = angle
+        kept += 1
+    return kept
+
+
+@njit(cache=True, nogil=True)
+def _wide_step(walk, grid, cur, bx, by, seed_ok):  # type: ignore[no-untyped-def]
+    """The free step of smallest angle within 2 r, 4 r, 8 r, then 8 r with hairpins, or -1.
+
+    When the K nearest give no admissible step (they may all lie on one side in a dense
+    stretch), every unused point (and the seed once it may close) is a candidate, the
+    radius widening try by try; the points are gathered as the tries widen, each cell
+    once. A hairpin walks back over ground already passed: allowed only in the last
+    try (the tip of a thin spike or of an open arc needs one).
+    """
+    pts, seed = walk.pts, walk.seed
+    count = np.int64(0)
+    if seed_ok and seed != cur:
+        count = _gather(pts, cur, seed, walk.max_step * 8.0, bx, by, walk.wide, count)
+    done = np.int64(-1)  # cells within this Chebyshev span of cur's cell are gathered
+    for attempt in range(1, 5):
+        radius = walk.max_step * 2.0 ** min(attempt, 3)
+        span = math.ceil(radius / grid.cell)
+        count = _gather_cells(walk, grid, cur, done, span, bx, by, count)
+        done = max(done, span)
+        kept = _admissible_rows(walk, count, radius, attempt == 4)
+        pick = _first_free(pts, cur, walk.scratch_idx, walk.scratch_ang, kept, grid, walk.wide)
+        if pick >= 0:
+            return int(walk.wide[pick, 0])
+    return -1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _with_room(grid, extra):  # type: ignore[no-untyped-def]
+    """The grid record itself, or a copy with room for ``extra`` more segment entries."""
+    used = grid.entries[0]
+    cap = grid.entry_next.shape[0]
+    if used + extra <= cap:
+        return grid
+    while cap < used + extra:
+        cap *= 2
+    entry_next = np.empty(cap, dtype=np.int64)
+    entry_seg = np.empty(cap, dtype=np.int64)
+    entry_next[:used] = grid.entry_next[:used]
+    entry_seg[:used] = grid.entry_seg[:used]
+    return _Grid(
+        grid.x0,
+        grid.y0,
+        grid.cell,
+        grid.nx,
+        grid.ny,
+        grid.cell_start,
+        grid.cell_points,
+        grid.point_cell,
+        grid.free_in_cell,
+        grid.head,
+        entry_next,
+        entry_seg,
+        grid.entries,
+        grid.seg_a,
+        grid.seg_b,
+        grid.alive,
+    )
+
+
+@njit(cache=True, nogil=True)
+def _add_segment(pts, grid, s, a, b):  # type: ignore[no-untyped-def]
+    """Make segment s = a-b alive and list it in every cell its bounding box covers.
+
+    Returns the grid record (a new one when the entry lists had to grow).
+    """
+    grid.seg_a[s] = a
+    grid.seg_b[s] = b
+    grid.alive[s] = True
+    i0, i1, j0, j1 = _cell_range(pts, a, b, grid)
+    grid = _with_room(grid, (i1 - i0 + 1) * (j1 - j0 + 1))
+    n = grid.entries[0]
+    for ci in range(i0, i1 + 1):
+        for cj in range(j0, j1 + 1):
+            grid.entry_seg[n] = s
+            grid.entry_next[n] = grid.head[ci * grid.ny + cj]
+            grid.head[ci * grid.ny + cj] = n
+            n += 1
+    grid.entries[0] = n
+    return grid
+
+
+@njit(cache=True, nogil=True)
+def _absorb_clump(walk, grid, p):  # type: ignore[no-untyped-def]
+    """Mark used the points within epsilon of the new vertex p (the seed excepted).
+
+    Stepping between them would zigzag inside a clump and wall the walk in with its own
+    tiny edges.
+    """
+    pts = walk.pts
+    _ensure_nearest(walk, grid, p)
+    for j in range(walk.near_count[p]):
+        c = walk.near_idx[p, j]
+        dx = pts[c, 0] - pts[p, 0]
+        dy = pts[c, 1] - pts[p, 1]
+        if dx * dx + dy * dy > walk.stop2:
+            break
+        if c != walk.seed:
+            _use(walk, grid, c)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _closes(walk, grid, p, length, left_seed):  # type: ignore[no-untyped-def]
+    """(left_seed, closed) after the step onto p, the path's ``length``-th point.
+
+    The walk has left the seed once it got farther than ``far`` from it; after that, a
+    step within epsilon of the seed closes the ring if the closing edge is free.
+    """
+    pts, seed = walk.pts, walk.seed
+    dx = pts[p, 0] - pts[seed, 0]
+    dy = pts[p, 1] - pts[seed, 1]
+    d2 = dx * dx + dy * dy
+    if d2 > walk.far2:
+        return True, False
+    if left_seed and length >= 3 and d2 <= walk.stop2:
+        return left_seed, _edge_is_free(pts, p, seed, grid)
+    return left_seed, False
 
 
 @njit(cache=True, nogil=True)
@@ -204,141 +554,26 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
     path : (L,) int64, point indices of the ring in walking order
     status : int, CLOSED, STALLED or STEP_LIMIT
     """
-    m = pts.shape[0]
-    # Seed: minimum x (ties: maximum y, so tied points lie straight ahead).
-    seed = 0
-    for i in range(1, m):
-        if pts[i, 0] < pts[seed, 0] or (pts[i, 0] == pts[seed, 0] and pts[i, 1] > pts[seed, 1]):
-            seed = i
-    heading = -1.0
-    if start >= 0:
-        seed = start
-        heading = 1.0
-    x0 = pts[:, 0].min()
-    y0 = pts[:, 1].min()
-    nx = int((pts[:, 0].max() - x0) / cell) + 1
-    ny = int((pts[:, 1].max() - y0) / cell) + 1
-    head = np.full(nx * ny, -1, dtype=np.int64)
-    # Points bucketed by grid cell: cell_points[cell_start[c]:cell_start[c + 1]].
-    cell_start, cell_points = bucket_points(pts, x0, y0, cell, nx, ny)
-    point_cell = np.empty(m, dtype=np.int64)
-    for i in range(m):
-        ci, cj = cell_of(pts[i, 0], pts[i, 1], x0, y0, cell, nx, ny)
-        point_cell[i] = ci * ny + cj
-    points_grid = (x0, y0, cell, nx, ny, cell_start, cell_points)
-    # Unused points per cell (a cell of used points is skipped by the wide search).
-    free_in_cell = np.diff(cell_start)
-    wide = np.empty((m + 1, 3), dtype=np.float64)  # point, squared distance, angle
-    no_rows = wide[:0]  # (candidates given as point indices)
-    # The K nearest within r of each point, found when the walk first stands on it.
-    k = max(min(k_first, m - 1), 1)
-    near_idx = np.empty((m, k), dtype=np.int64)
-    near_count = np.full(m, -1, dtype=np.int64)
-    near_d2 = np.empty(k, dtype=np.float64)
-    cap = 4 * m + 16
-    entry_next = np.empty(cap, dtype=np.int64)
-    entry_seg = np.empty(cap, dtype=np.int64)
-    n_entries = 0
-    # Segment s joins path[s] and path[s + 1]; it is alive while both are on the path.
-    seg_a = np.empty(m + 1, dtype=np.int64)
-    seg_b = np.empty(m + 1, dtype=np.int64)
-    alive = np.zeros(m + 1, dtype=np.bool_)
-    used = np.zeros(m, dtype=np.bool_)
-    path = np.empty(m, dtype=np.int64)
+    grid = _new_grid(pts, cell)
+    walk = _new_walk(pts, grid, k_first, max_step, stop_distance, min_turn, start, far)
+    path, seed = walk.path, walk.seed
     path[0] = seed
-    length = 1
-    used[seed] = True
-    free_in_cell[point_cell[seed]] -= 1
-    left_seed = False
-    # The walk may return to the seed only after reaching half the class's extent: an
-    # outer boundary passes through the extreme points, at least that far away.
-    if far < 0.0:
-        far = 0.49 * max(pts[:, 0].max() - x0, pts[:, 1].max() - y0)
-    far2 = max(far * far, 4.0 * stop_distance * stop_distance)
-    scratch_idx = np.empty(m, dtype=np.int64)
-    scratch_ang = np.empty(m, dtype=np.float64)
-    status = STEP_LIMIT
-    stop2 = stop_distance * stop_distance
+    length = np.int64(1)
+    _use(walk, grid, seed)
+    left_seed = np.bool_(False)
     backtracks = 0
-    for _ in range(3 * m + 16):
+    status = STEP_LIMIT
+    for _ in range(3 * pts.shape[0] + 16):
         cur = path[length - 1]
-        _ensure_nearest(pts, cur, k, max_step, points_grid, near_idx, near_count, near_d2)
-        # e1 from the latest path point at least epsilon away: steps inside a clump of
-        # near-coincident points would give a meaningless frame.
-        ex, ey = 0.0, 0.0
-        back = length - 2
-        while back >= 0:
-            ex = pts[cur, 0] - pts[path[back], 0]
-            ey = pts[cur, 1] - pts[path[back], 1]
-            if ex * ex + ey * ey > stop2:
-                break
-            back -= 1
-        if back < 0:
-            ex, ey = 0.0, heading  # a virtual previous point: first heading -y (or +y)
-        norm = math.sqrt(ex * ex + ey * ey)
-        bx, by = -ex / norm, -ey / norm  # -e1: angles are measured from here, through e2
-        # First the K nearest within r; when none gives an admissible step, every
-        # point within 2 r, 4 r, 8 r, then 8 r with hairpins (K nearest may all lie on
-        # one side in a dense stretch); when none of those does either, the walk backs
-        # out of the dead end instead of jumping far (a long chord cuts the shape).
+        _ensure_nearest(walk, grid, cur)
+        bx, by = _frame(walk, length)
         seed_ok = length >= 3 and left_seed
-        count = 0
-        for j in range(near_count[cur]):
-            c = near_idx[cur, j]
-            if (c == seed and seed_ok) or not used[c]:
-                angle = _angle(pts, cur, c, bx, by)
-                if min_turn <= angle <= 2.0 * math.pi - min_turn:
-                    scratch_idx[count] = c
-                    scratch_ang[count] = angle
-                    count += 1
-        grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
-        chosen = _first_free(
-            pts, cur, scratch_idx, scratch_ang, count, grid, seg_a, seg_b, alive, no_rows
-        )
+        # The K nearest within r first, then ever wider; when none gives an admissible
+        # step, the walk backs out of the dead end instead of jumping far (a long chord
+        # cuts the shape).
+        chosen = _near_step(walk, grid, cur, bx, by, seed_ok)
         if chosen < 0:
-            # The unused points within 8 r (and the seed), gathered as the tries widen,
-            # each cell once; cells whose points are all used are skipped.
-            gi = int((pts[cur, 0] - x0) / cell)
-            gj = int((pts[cur, 1] - y0) / cell)
-            count = 0
-            if seed_ok and seed != cur:
-                count = _gather(pts, cur, seed, max_step * 8.0, bx, by, wide, count)
-            done = -1  # cells within this Chebyshev span of (gi, gj) are gathered
-            for attempt in range(1, 5):
-                radius = max_step * 2.0 ** min(attempt, 3)
-                # Gather the square ring of cells the wider radius adds (once).
-                span = math.ceil(radius / cell)
-                for ci in range(max(gi - span, 0), min(gi + span, nx - 1) + 1):
-                    for cj in range(max(gj - span, 0), min(gj + span, ny - 1) + 1):
-                        if max(abs(ci - gi), abs(cj - gj)) <= done:
-                            continue
-                        cell_id = ci * ny + cj
-                        if free_in_cell[cell_id] == 0:
-                            continue
-                        for e in range(cell_start[cell_id], cell_start[cell_id + 1]):
-                            c = cell_points[e]
-                            if not used[c]:
-                                count = _gather(pts, cur, c, max_step * 8.0, bx, by, wide, count)
-                done = max(done, span)
-                kept = 0
-                for j in range(count):
-                    angle = wide[j, 2]
-                    if wide[j, 1] > radius * radius or angle < 0.0:
-                        continue
-                    if attempt < 4 and (angle < min_turn or angle > 2.0 * math.pi - min_turn):
-                        # A hairpin walks back over ground already passed: allowed
-                        # only in the last try (the tip of a thin spike or of an
-                        # open arc needs one).
-                        continue
-                    scratch_idx[kept] = j
-                    scratch_ang[kept] = angle
-                    kept += 1
-                pick = _first_free(
-                    pts, cur, scratch_idx, scratch_ang, kept, grid, seg_a, seg_b, alive, wide
-                )
-                if pick >= 0:
-                    chosen = int(wide[pick, 0])
-                    break
+            chosen = _wide_step(walk, grid, cur, bx, by, seed_ok)
         if chosen < 0:
             backtracks += 1
             if length <= 1 or backtracks == max_backtracks + 1:
@@ -346,56 +581,18 @@ def trace(pts, k_first, max_step, stop_distance, cell, min_turn, start, far, max
                 break
             # Backtrack: drop the dead end (it stays used) and retry from the point before.
             length -= 1
-            alive[length - 1] = False
+            grid.alive[length - 1] = False
             continue
         if chosen == seed:
             status = CLOSED
             break
-        s = length - 1
-        seg_a[s] = cur
-        seg_b[s] = chosen
-        alive[s] = True
-        i0, i1, j0, j1 = _cell_range(pts, cur, chosen, x0, y0, cell, nx, ny)
-        for ci in range(i0, i1 + 1):
-            for cj in range(j0, j1 + 1):
-                if n_entries == cap:
-                    cap *= 2
-                    grown_next = np.empty(cap, dtype=np.int64)
-                    grown_seg = np.empty(cap, dtype=np.int64)
-                    grown_next[:n_entries] = entry_next[:n_entries]
-                    grown_seg[:n_entries] = entry_seg[:n_entries]
-                    entry_next = grown_next
-                    entry_seg = grown_seg
-                entry_seg[n_entries] = s
-                entry_next[n_entries] = head[ci * ny + cj]
-                head[ci * ny + cj] = n_entries
-                n_entries += 1
+        grid = _add_segment(pts, grid, length - 1, cur, chosen)
         path[length] = chosen
         length += 1
-        if not used[chosen]:  # (the seed is used from the start)
-            used[chosen] = True
-            free_in_cell[point_cell[chosen]] -= 1
-        # Absorb the points within epsilon of the new vertex: stepping between them
-        # would zigzag inside a clump and wall the walk in with its own tiny edges.
-        _ensure_nearest(pts, chosen, k, max_step, points_grid, near_idx, near_count, near_d2)
-        for j in range(near_count[chosen]):
-            c = near_idx[chosen, j]
-            dxs = pts[c, 0] - pts[chosen, 0]
-            dys = pts[c, 1] - pts[chosen, 1]
-            if dxs * dxs + dys * dys > stop2:
-                break
-            if c != seed and not used[c]:
-                used[c] = True
-                free_in_cell[point_cell[c]] -= 1
-        dxs = pts[chosen, 0] - pts[seed, 0]
-        dys = pts[chosen, 1] - pts[seed, 1]
-        d2 = dxs * dxs + dys * dys
-        if d2 > far2:
-            left_seed = True
-        elif left_seed and length >= 3 and d2 <= stop2:
-            # Within epsilon of the seed: close if the closing edge is free.
-            grid = (x0, y0, cell, nx, ny, head, entry_next, entry_seg)
-            if _edge_is_free(pts, chosen, seed, grid, (seg_a, seg_b, alive)):
-                status = CLOSED
-                break
+        _use(walk, grid, chosen)
+        _absorb_clump(walk, grid, chosen)
+        left_seed, closed = _closes(walk, grid, chosen, length, left_seed)
+        if closed:
+            status = CLOSED
+            break
     return path[:length].copy(), status
