@@ -16,12 +16,12 @@ SEARCH = 3.0  # a sample alone within STRETCH looks this many times farther (to 
 FIT = 2.0  # each sample is moved onto the line fitted within this many spacings ...
 MERGE = 0.7  # ... and those then closer than this many stated spacings averaged into one
 STRETCH = 4.0  # no edge longer than this many local spacings (the larger of its two ends)
-END_COSINE = 0.5  # free ends are joined where the curve turns by less than 120° ...
+END_COSINE = 0.8  # free ends are joined where the curve turns by less than 143° ...
 LONG = 2.0  # ... wider gaps (this many times STRETCH) only along both ends' headings ...
 ALIGN_COSINE = float(np.cos(np.deg2rad(30.0)))  # ... within this angle of each ...
 MUTUAL = 1.2  # ... or (this many times STRETCH) between ends that are each other's nearest
 CLOSING_SHARE = 4.0  # ... or (up to LONG) the two ends of a path this many times longer
-FAR_COSINE = -0.3  # ... turning by less than about 70° at each end
+FAR_COSINE = 0.5  # ... turning by less than 120° at each end
 FAR_ROUNDS = 6  # rounds of wide-gap edges (each may leave two ends each other's nearest)
 HEADING_STEPS = 8  # an end's heading is taken from this many edges back (at most) ...
 HEADING_REACH = 1.2  # ... or from the first vertex this many (times STRETCH) away
@@ -80,14 +80,14 @@ def reconstruct_curves(
        from that neighbour. Edges are added shortest first, and only while both ends
        keep degree <= 2 and the curve turns by less than 90° at each (the degree
        repair, so that the graph is paths and cycles).
-    3. Ends left free are joined to near free vertices, turning by less than 120°.
+    3. Ends left free are joined to near free vertices, turning by less than 143°.
     4. Wider gaps, which irregular samples (virtual-edge intersections come in
        clumps and gaps) leave often: an edge up to ``LONG * stretch`` spacings is
        made where it continues the heading of both ends (within 30°), or up to
        ``MUTUAL * stretch`` between two ends that are each other's nearest free
        vertex (up to ``LONG * stretch`` when they are the two ends of one path
-       ``CLOSING_SHARE`` times longer than the gap), turning by less than about
-       70° at each. Paths of fewer than ``FRAGMENT`` samples are then dropped as
+       ``CLOSING_SHARE`` times longer than the gap), turning by less than
+       120° at each. Paths of fewer than ``FRAGMENT`` samples are then dropped as
        strays (scatter near sharp features, outliers) and steps 3 and 4 run again.
 
     No other edge is longer than ``stretch`` local spacings (the larger of its two
