@@ -16,7 +16,7 @@ from shapely.geometry.base import BaseGeometry
 
 from slicer_core.parameters import SliceParameters
 from slicer_core.pipeline import plan_slice, slice_layers, slice_point_cloud
-from slicer_core.result import Layer
+from slicer_core.result import Contour, Layer
 from tests.groundtruth import (
     area_spacing,
     compare_layer,
@@ -37,6 +37,7 @@ PATCHY_NOISE = 0.15
 REAL_LAYERS = (40, 200)
 SLOW_FACTOR = 3.0
 MAX_LAYERS = 1_000_000
+SLIVER_SPACINGS = 2.0
 
 #: issue 9's targets
 CLEAN_IOU, CLEAN_COUNT = 0.97, 0.95
@@ -135,7 +136,12 @@ class CaseFigures:
 
 @dataclass
 class RealFigures:
-    """Validity of one real file at one layer count."""
+    """Validity of one real file at one layer count.
+
+    ``closed`` and ``open`` count contours over all layers; ``slivers`` the closed
+    rings narrower on average than ``SLIVER_SPACINGS`` nearest-neighbour spacings
+    (they would print as solid walls: issue 9 saw them on one-sided scans).
+    """
 
     name: str
     points: int
@@ -143,6 +149,7 @@ class RealFigures:
     valid: float
     closed: int
     open: int
+    slivers: int
     seconds: float
     invalid: dict[str, int] = field(default_factory=dict)
     examples: list[str] = field(default_factory=list)
@@ -259,7 +266,7 @@ def run_real(
     from slicer_core.io import load_point_cloud
 
     cloud = load_point_cloud(folder / file)
-    spacing = median_spacing(np.asarray(cloud.points)) if config.overrides else 1.0
+    spacing = median_spacing(np.asarray(cloud.points))
     parameters = config.parameters(spacing, layers=layers, build_direction=REAL_UP[file])
     started = time.perf_counter()
     result = slice_point_cloud(np.asarray(cloud.points), parameters)
@@ -278,11 +285,22 @@ def run_real(
         valid=share,
         closed=sum(c.closed for layer in result.layers for c in layer.contours),
         open=sum(not c.closed for layer in result.layers for c in layer.contours),
+        slivers=sum(
+            _is_sliver(c, spacing) for layer in result.layers for c in layer.contours if c.closed
+        ),
         seconds=seconds,
         invalid=kinds,
         examples=examples,
     )
     return figures, list(result.layers), checks
+
+
+def _is_sliver(contour: Contour, spacing: float) -> bool:
+    """A closed ring narrower on average (2 area / perimeter) than ``SLIVER_SPACINGS``."""
+    points = np.asarray(contour.points, dtype=np.float64)
+    perimeter = float(np.sum(np.linalg.norm(points - np.roll(points, 1, axis=0), axis=1)))
+    width = 2.0 * abs(contour.area) / perimeter if perimeter > 0.0 else 0.0
+    return width < SLIVER_SPACINGS * spacing
 
 
 def slice_seconds(cloud: Cloud, config: Config) -> float:

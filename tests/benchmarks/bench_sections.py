@@ -201,12 +201,12 @@ def report(
     if real:
         print(
             f"\n== real files (along their up axis)\n{'case':<34} {'points':>7} {'valid':>7} "
-            f"{'closed':>7} {'open':>6} {'seconds':>8}  invalid"
+            f"{'closed':>7} {'open':>6} {'sliver':>6} {'seconds':>8}  invalid"
         )
         for r in real:
             print(
                 f"{r.name:<34} {r.points:7d} {100 * r.valid:6.1f}% {r.closed:7d} "
-                f"{r.open:6d} {r.seconds:8.2f}  {r.invalid or ''}"
+                f"{r.open:6d} {r.slivers:6d} {r.seconds:8.2f}  {r.invalid or ''}"
             )
             for example in r.examples:
                 print(f"{'':<36}{example}")
