@@ -35,8 +35,11 @@ DEFAULT_NEIGHBORS = 12
 # thickness t: it is taken from the points of a band around h at least this many
 # spacings thick (the slab itself when t is thicker), so that a point near the plane
 # finds its partner across it. The rules above read the band's thickness, not t: none
-# of them grows as t shrinks.
+# of them grows as t shrinks. The band follows the spacing of the cloud's sparse
+# regions (SPARSE_QUANTILE of the local spacing), so that a region 8x sparser than
+# its neighbours still finds partners across the plane and its r stays 8 local s.
 SECTION_BAND_SPACINGS = 6.0
+SPARSE_QUANTILE = 0.9
 STOP_DISTANCE_SPACINGS = 0.5
 
 
@@ -68,7 +71,11 @@ def cluster_radius(
 
 
 def resolve_parameters(
-    parameters: SliceParameters, *, point_spacing: float, layer_thickness: float
+    parameters: SliceParameters,
+    *,
+    point_spacing: float,
+    layer_thickness: float,
+    sparse_spacing: float | None = None,
 ) -> ResolvedParameters:
     """Replace every ``None`` (auto) of ``parameters`` by its rule's value.
 
@@ -79,13 +86,19 @@ def resolve_parameters(
         Median nearest-neighbour distance of the cloud, > 0.
     layer_thickness : float
         The slab thickness of the plan.
+    sparse_spacing : float, optional
+        The spacing of the cloud's sparse regions (an upper quantile of the local
+        spacing): the section band is wide enough for them too.
 
     Returns
     -------
     ResolvedParameters
     """
     s = point_spacing
-    band = section_band(point_spacing, layer_thickness)
+    band = section_band(
+        point_spacing if sparse_spacing is None else max(point_spacing, sparse_spacing),
+        layer_thickness,
+    )
     return ResolvedParameters(
         method=parameters.method,
         layer_thickness=layer_thickness,

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core.accuracy import contour_segments, distances_to_segments
-from slicer_core.auto import resolve_parameters
+from slicer_core.auto import SPARSE_QUANTILE, resolve_parameters
 from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.layers import height_order, plan_heights, rotation_to_z, slab_bounds
 from slicer_core.parameters import ResolvedParameters, SliceParameters
@@ -135,7 +135,10 @@ def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> Slic
         spacing, local = spacing_profile(cloud)
     else:
         spacing, local = point_spacing(cloud), None
-    resolved = resolve_parameters(parameters, point_spacing=spacing, layer_thickness=thickness)
+    sparse = None if local is None else float(np.quantile(local, SPARSE_QUANTILE))
+    resolved = resolve_parameters(
+        parameters, point_spacing=spacing, layer_thickness=thickness, sparse_spacing=sparse
+    )
     starts, stops = slab_bounds(z, heights, thickness / 2)
     band_starts, band_stops = starts, stops
     if resolved.section_band > thickness:

@@ -10,7 +10,7 @@ from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
 from slicer_core.classify import classify_points
 from slicer_core.contour import TracedRing, trace_contour, trace_hole
-from slicer_core.crust import reconstruct_curves
+from slicer_core.crust import SLIVER, reconstruct_curves
 from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour
 from slicer_core.topology import (
@@ -49,6 +49,9 @@ HOLE_DENSITY = 0.6
 SLIVER_SPACINGS = 1.0
 # ... and one with fewer virtual-edge points than this share bounds no section.
 PATCH_EDGE_SHARE = 0.1
+# A class whose walk fails is walked again with steps up to its largest radius when
+# that is at least this much larger than r.
+WIDER_STEP = 1.2
 # A ring edge longer than this many class radii r closes the ring across missing data.
 CHORD_RADII = 1.5
 OPEN_SURFACE = "open surface"
@@ -58,7 +61,7 @@ OPEN_SURFACE = "open surface"
 CRUST_SAMPLE_SPACINGS = 4.0
 # A walk whose rings are all thinner on average than this many spacings is checked
 # for an open curve (see _open_curves).
-STRIP_SPACINGS = 4.0
+STRIP_SPACINGS = 12.0
 # ... if the class spans at least this many class radii r.
 OPEN_EXTENT = 3.0
 COMPACT = 0.3
@@ -191,9 +194,26 @@ def _open_curves(
     if any(_longest_gap(ends[i], ends[j], where, reach) <= reach for i, j in facing):
         return []
     return [
-        _open(line, len(group), f"{OPEN_SURFACE}: {reason}" if reason != OPEN_SURFACE else reason)
+        _open(piece, len(group), OPEN_SURFACE)
         for line, reason in zip(curves.polylines, curves.reasons, strict=True)
+        for piece in _split_long(_one_side(line) if reason == SLIVER else line, reach)
     ]
+
+
+def _split_long(line: NDArray[np.float64], reach: float) -> list[NDArray[np.float64]]:
+    """A polyline ``(m, 2)`` cut at every step longer than ``CHORD_RADII * reach``
+    (an isolated sample joined across missing data); pieces of one point dropped."""
+    steps = np.hypot(*np.diff(line, axis=0).T)
+    cuts = np.flatnonzero(steps > CHORD_RADII * reach) + 1
+    return [piece for piece in np.split(line, cuts) if len(piece) >= 2]
+
+
+def _one_side(cycle: NDArray[np.float64]) -> NDArray[np.float64]:
+    """One side of a sliver cycle ``(m, 2)`` walked around an open curve: the path from
+    its first vertex to the vertex farthest from it, the longer way round."""
+    far = int(np.argmax(np.hypot(*(cycle - cycle[0]).T)))
+    there, back = cycle[: far + 1], np.vstack([cycle[far:], cycle[:1]])[::-1]
+    return there if len(there) >= len(back) else back
 
 
 def _is_small_and_compact(points: NDArray[np.float64], extent: float) -> bool:
@@ -291,7 +311,9 @@ def _without_chords(
         if gaps[longest] > reach:
             cut = np.roll(ring, -(longest + 1), axis=0)  # starts after the chord
             reason = f"{OPEN_SURFACE}: closing it would cross a gap of {gaps[longest]:.3g}"
-            open_contours.append(_open(cut, len(members), reason))
+            open_contours.extend(
+                _open(piece, len(members), reason) for piece in _split_long(cut, reach)
+            )
         else:
             kept_rings.append(ring)
             kept_members.append(members)
@@ -351,14 +373,25 @@ def _trace_class(
     # patch, so its walk is not retried with more neighbours (a walk through a filled
     # patch backs out of nearly every point, and a wider one does it again).
     patch = params.method != "vertical" and not on_edge[members].any()
-    traced = trace_contour(
-        projected[members],
-        neighbors=params.neighbors,
-        max_step=params.cluster_distance,
-        stop_distance=params.stop_distance,
-        min_width=SLIVER_SPACINGS * params.point_spacing,
-        attempts=1 if patch else None,
-    )
+
+    def walk(reach: float) -> TracedRing:
+        return trace_contour(
+            projected[members],
+            neighbors=params.neighbors,
+            max_step=reach,
+            stop_distance=params.stop_distance,
+            min_width=SLIVER_SPACINGS * params.point_spacing,
+            attempts=1 if patch else None,
+        )
+
+    traced = walk(params.cluster_distance)
+    # The class holds together by its points' own radii: where the walk fails, it may
+    # step as far as its sparsest point's radius (a sparse stretch beside a dense one).
+    widest = params.cluster_distance if radii is None else float(radii[members].max())
+    top = depth == SPLIT_DEPTH  # not for the parts of a split class or an inner wall
+    if not traced.closed and top and not patch and widest > WIDER_STEP * params.cluster_distance:
+        wider = walk(widest)
+        traced = wider if wider.closed else traced
     if radii is None or depth == 0 or len(members) < 6:
         return [(members, traced)]
     if traced.closed:
