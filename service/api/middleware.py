@@ -10,6 +10,7 @@ import uuid
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.api.context import request_id
+from service.api.problems import unexpected_problem
 
 log = logging.getLogger("slicer.access")
 _VALID_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
@@ -30,11 +31,12 @@ class RequestContextMiddleware:
         token = request_id.set(current)
         started = time.perf_counter()
         status = 500
+        response_started = False
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status
+            nonlocal status, response_started
             if message["type"] == "http.response.start":
-                status = message["status"]
+                status, response_started = message["status"], True
                 message["headers"] = [
                     *message.get("headers", []),
                     (b"x-request-id", current.encode("latin-1")),
@@ -42,7 +44,13 @@ class RequestContextMiddleware:
             await send(message)
 
         try:
-            await self.app(scope, receive, send_with_id)
+            try:
+                await self.app(scope, receive, send_with_id)
+            except Exception as error:
+                if response_started:
+                    raise  # a body was cut short: nothing can be answered any more
+                # answered here, while the request id is known (500 bodies carry it)
+                await unexpected_problem(scope["path"], error)(scope, receive, send_with_id)
         finally:
             log.info(
                 "request",

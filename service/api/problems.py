@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import logging
 from http import HTTPStatus
 from typing import Any
@@ -95,6 +96,45 @@ def problem_response(
     )
 
 
+def disk_full(error: BaseException) -> bool:
+    """Whether ``error`` (or what caused it) is a full disk or quota, on a file or the store."""
+    seen: BaseException | None = error
+    for _ in range(8):
+        if seen is None:
+            return False
+        if isinstance(seen, OSError) and seen.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if "database or disk is full" in str(seen) or "No space left on device" in str(seen):
+            return True
+        seen = getattr(seen, "orig", None) or seen.__cause__ or seen.__context__
+    return False
+
+
+def unexpected_problem(path: str, error: BaseException) -> JSONResponse:
+    """The answer to an error nothing else handled: 507 on a full disk, else 500.
+
+    Built without a ``Request`` so that the request-id middleware can answer with it
+    (it still knows the request id; the app's outermost handler no longer does).
+    """
+    if disk_full(error):
+        log.error("disk full", exc_info=error)
+        status, title = 507, "Insufficient storage"
+        detail = "the server's disk is full; retry later"
+    else:
+        log.error("unhandled error", exc_info=error)
+        status, title, detail = 500, HTTPStatus(500).phrase, "an unexpected error occurred"
+    body = {
+        "type": "about:blank",
+        "title": title,
+        "status": status,
+        "detail": detail,
+        "instance": path,
+        "request_id": request_id.get(),
+    }
+    headers = {"Retry-After": "30"} if status == 507 else None
+    return JSONResponse(body, status_code=status, headers=headers, media_type=PROBLEM_MEDIA_TYPE)
+
+
 def _clean_errors(raw: list[Any]) -> list[dict[str, Any]]:
     return [
         {
@@ -139,8 +179,8 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, error: Exception) -> JSONResponse:
-        log.exception("unhandled error")
-        return problem_response(request, 500, detail="an unexpected error occurred")
+        # RequestContextMiddleware answers first (with the request id); this is a fallback
+        return unexpected_problem(request.url.path, error)
 
 
 def use_problem_media_type(schema: dict[str, Any]) -> dict[str, Any]:

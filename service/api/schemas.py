@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, field_validator
 
 from service.store import JobRecord, JobStatus
 
@@ -16,18 +16,34 @@ class JobCreate(BaseModel):
     Sent as the ``parameters`` form field (JSON text) of ``POST /v1/jobs``.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     method: Literal["compound", "vertical", "virtual-edge"] = "compound"
-    layers: int | None = Field(None, ge=1, description="Number of equal slabs.")
+    layers: StrictInt | None = Field(None, ge=1, description="Number of equal slabs.")
     layer_thickness: float | None = Field(None, gt=0, description="Slab thickness 2δ.")
     build_direction: tuple[float, float, float] = Field(
         (0.0, 0.0, 1.0), description="Build direction (any non-zero vector)."
     )
     column_radius: float | None = Field(None, gt=0, description="R of the R-column (DEF.2).")
     cluster_distance: float | None = Field(None, gt=0, description="r, class threshold (II.B).")
-    neighbors: int | None = Field(None, ge=3, le=1000, description="K of Algorithm 1.")
+    neighbors: StrictInt | None = Field(None, ge=3, le=1000, description="K of Algorithm 1.")
     stop_distance: float | None = Field(None, gt=0, description="ε, stop distance of Alg. 1.")
+
+    @field_validator(
+        "layer_thickness",
+        "build_direction",
+        "column_radius",
+        "cluster_distance",
+        "stop_distance",
+        mode="before",
+    )
+    @classmethod
+    def _no_booleans(cls, value: object) -> object:
+        """JSON ``true`` is not a number (pydantic's lax mode would read it as 1)."""
+        items = value if isinstance(value, list | tuple) else (value,)
+        if any(isinstance(item, bool) for item in items):
+            raise ValueError("a number is expected, not a boolean")
+        return value
 
 
 class Progress(BaseModel):

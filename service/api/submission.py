@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 from multiprocessing.context import ForkServerContext
 from pathlib import Path
@@ -17,8 +16,9 @@ from service.api.problems import ProblemError, field_error
 from service.api.schemas import JobCreate
 from service.settings import Settings
 from service.workers.entry import inspect_cloud
+from service.workers.spec import InspectRequest
 from service.workers.supervisor import describe_exit
-from slicer_core.errors import PointCloudError
+from slicer_core.errors import ParameterError, PointCloudError
 from slicer_core.parameters import SliceParameters
 
 
@@ -29,7 +29,7 @@ class CloudFacts:
     format: str
     points: int
     dropped: int
-    extent: float
+    layers: int  # the pipeline's layer plan (stored on the job as layers_total)
 
 
 def parse_parameters(text: str | None, settings: Settings) -> JobCreate:
@@ -60,19 +60,21 @@ def parse_parameters(text: str | None, settings: Settings) -> JobCreate:
 
 
 def check_limits(facts: CloudFacts, parameters: JobCreate, settings: Settings) -> None:
-    """422 when the cloud or the layer plan is beyond the configured limits."""
+    """422 when the cloud or the layer plan is beyond the configured limits.
+
+    ``facts.layers`` is the pipeline's own plan (see ``service.workers.inspect``); the
+    inspection already refuses a plan beyond ``max_layers`` before it allocates it.
+    """
     if facts.points > settings.max_points:
         raise field_error(
             ["body", "file"], f"{facts.points} points exceed max_points={settings.max_points}"
         )
-    if parameters.layer_thickness is not None:
-        planned = math.ceil(facts.extent / parameters.layer_thickness)
-        if planned > settings.max_layers:
-            raise field_error(
-                ["body", "parameters", "layer_thickness"],
-                f"{parameters.layer_thickness} would cut {planned} layers, "
-                f"more than max_layers={settings.max_layers}",
-            )
+    if facts.layers > settings.max_layers:
+        field = "layer_thickness" if parameters.layer_thickness is not None else "layers"
+        raise field_error(
+            ["body", "parameters", field],
+            f"the plan has {facts.layers} layers, more than max_layers={settings.max_layers}",
+        )
 
 
 def fingerprint(sha256: str, parameters: JobCreate, hook: str | None) -> str:
@@ -89,29 +91,43 @@ async def inspect_upload(
     path: Path,
     parameters: JobCreate,
     *,
+    settings: Settings,
     display_name: str,
-    timeout: float,
     limiter: anyio.CapacityLimiter,
 ) -> CloudFacts:
-    """Read the cloud in a short-lived process (the server's memory stays flat).
+    """Read the cloud and plan its layers in a short-lived process (the server's memory
+    stays flat).
 
-    Raises PointCloudError (422) with the reader's message when it cannot be read.
+    Raises PointCloudError or ParameterError (422) with the message when it cannot be
+    read or sliced, and a 422 naming the field when it is beyond a limit.
     """
+    request = InspectRequest(
+        parameters=json.loads(parameters.model_dump_json()),  # as the job process gets them
+        max_layers=settings.max_layers,
+        max_points=settings.max_points,
+    )
     reply = await anyio.to_thread.run_sync(
-        _inspect_blocking, context, path, parameters.build_direction, timeout, limiter=limiter
+        _inspect_blocking, context, path, request, settings.job_timeout_s, limiter=limiter
     )
     if reply[0] == "ok":
         return CloudFacts(**reply[1])
-    _, _kind, _title, message = reply
-    raise PointCloudError(message.replace(str(path), display_name))  # never show server paths
+    if reply[0] == "limit":
+        _, field, message = reply
+        where: list[str | int] = ["body", "file"] if field == "file" else ["body", "parameters"]
+        raise field_error(where if field == "file" else [*where, field], message)
+    _, kind, _title, message = reply
+    message = message.replace(str(path), display_name)  # never show server paths
+    if kind == "ParameterError":
+        raise ParameterError(message)
+    raise PointCloudError(message)
 
 
 def _inspect_blocking(
-    context: ForkServerContext, path: Path, direction: tuple[float, float, float], timeout: float
+    context: ForkServerContext, path: Path, request: InspectRequest, timeout: float
 ) -> tuple[Any, ...]:
     receiver, sender = context.Pipe(duplex=False)
     process = context.Process(
-        target=inspect_cloud, args=(str(path), direction, sender), name="slicer-inspect"
+        target=inspect_cloud, args=(str(path), request, sender), name="slicer-inspect"
     )
     process.start()
     sender.close()

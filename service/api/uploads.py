@@ -75,9 +75,11 @@ class _Receiver:
         if name == "file":
             if self.upload.path is not None:
                 raise field_error(["body", "file"], "send exactly one file")
-            self.upload.filename = Path(
-                options.get(b"filename", b"").decode("utf-8", "replace")
-            ).name[:255]
+            filename = options.get(b"filename", b"").decode("utf-8", "replace")
+            if any(ord(char) < 32 or ord(char) == 127 for char in filename):
+                # a NUL cannot be stored in PostgreSQL text; no control character is a name
+                raise field_error(["body", "file"], "the filename contains control characters")
+            self.upload.filename = Path(filename).name[:255]
             suffix = safe_suffix(self.upload.filename)  # readers fall back on the extension
             self.upload.path = self.tmp_dir / f"upload-{uuid.uuid4().hex}{suffix}"
             self.handle = open(self.upload.path, "wb")  # noqa: SIM115 (closed in finish/abort)

@@ -10,7 +10,6 @@ with more than ``split_layers`` layers is planned once and sent out as layer ran
 from __future__ import annotations
 
 import logging
-import math
 import os
 import shutil
 import threading
@@ -61,7 +60,10 @@ class AttemptSupervisor(Supervisor):
         """Start the job process for ``record`` and supervise it until it has ended."""
         self._launch(record)
         while self.active:
-            self.tick()
+            try:
+                self.tick()
+            except Exception:  # the store may be briefly unavailable: keep supervising
+                log.exception("supervisor tick failed", extra={"job_id": record.id})
             time.sleep(self.settings.poll_interval_s)
 
 
@@ -106,7 +108,7 @@ def run_job(app: SlicerCelery, job_id: str) -> str:
     claimed = claim_job(store, job_id, supervisor.owner, settings.lease_s)
     if claimed is None:
         return "duplicate"
-    if planned_layers(claimed, layout, settings) > settings.split_layers:
+    if planned_layers(claimed) > settings.split_layers:
         return start_split(app, store, layout, claimed)
     supervisor.run(claimed)
     after = store.get(job_id)
@@ -115,28 +117,14 @@ def run_job(app: SlicerCelery, job_id: str) -> str:
     return after.status.value if after is not None else "deleted"
 
 
-def planned_layers(record: JobRecord, layout: Layout, settings: Settings) -> int:
-    """The number of layers of the job's plan (reads the cloud only for a thickness)."""
-    from slicer_core.parameters import DEFAULT_LAYERS
+def planned_layers(record: JobRecord) -> int:
+    """The number of layers of the job's plan, as planned at submission.
 
-    values = record.parameter_values
-    if values.get("layers") is not None:
-        return int(values["layers"])
-    thickness = values.get("layer_thickness")
-    if thickness is None:
-        return DEFAULT_LAYERS
-    import numpy as np
-
-    from slicer_core.errors import SlicerError
-    from slicer_core.io import load_point_cloud
-
-    try:
-        cloud = load_point_cloud(layout.absolute(record.input_path), format=record.input_format)
-    except (SlicerError, OSError):
-        return 1  # the job process reports the error as the embedded pool does
-    direction = np.asarray(values.get("build_direction") or (0.0, 0.0, 1.0), dtype=np.float64)
-    heights = cloud.points @ (direction / np.linalg.norm(direction))
-    return max(1, math.ceil((float(heights.max()) - float(heights.min())) / thickness - 1e-9))
+    The API stores the pipeline's own plan on the job (``layers_total``, see
+    ``service.workers.inspect``); a job stored before that was recorded has none and
+    runs unsplit.
+    """
+    return record.layers_total or 0
 
 
 # ---- split jobs ---------------------------------------------------------------------

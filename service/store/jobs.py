@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy import Connection, func, insert, select, update
+from sqlalchemy import Connection, func, insert, literal, select, text, update
 from sqlalchemy.exc import IntegrityError
 
 from service.store.engine import make_engine
@@ -15,6 +15,13 @@ from service.store.record import FIELDS, JobRecord
 from service.store.schema import create_schema
 from service.store.status import JobStatus, sources_of
 from service.store.tables import jobs, service_meta
+
+# Any fixed number: the PostgreSQL advisory lock that serialises inserts under a queue limit.
+_QUEUE_LOCK = 0x51_1CE6
+
+
+class QueueFull(Exception):
+    """The insert was refused: ``max_queued`` jobs are already queued."""
 
 
 class JobStore:
@@ -119,8 +126,15 @@ class JobStore:
 
     # ---- writes from the API -----------------------------------------------------
 
-    def create(self, **values: Any) -> JobRecord:
-        """Insert a queued job; raises ``IntegrityError`` on a reused idempotency key."""
+    def create(self, *, max_queued: int | None = None, **values: Any) -> JobRecord:
+        """Insert a queued job; raises ``IntegrityError`` on a reused idempotency key.
+
+        With ``max_queued``, the count of queued jobs and the insert are one atomic step
+        (``QueueFull`` when the queue already holds that many): of many concurrent
+        submissions at most ``max_queued`` are queued. On SQLite the single
+        ``INSERT ... SELECT`` holds the write lock while it counts; on PostgreSQL a
+        transaction-scoped advisory lock serialises the inserts that count.
+        """
         now = time.time()
         row = {
             "status": JobStatus.QUEUED.value,
@@ -136,16 +150,35 @@ class JobStore:
         if unknown:
             raise TypeError(f"unknown job fields: {sorted(unknown)}")
         with self._write() as conn:
-            conn.execute(insert(jobs).values(**row))
+            if max_queued is None:
+                conn.execute(insert(jobs).values(**row))
+            else:
+                if conn.dialect.name == "postgresql":
+                    conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _QUEUE_LOCK})
+                queued = (
+                    select(func.count())
+                    .select_from(jobs)
+                    .where(jobs.c.status == JobStatus.QUEUED.value)
+                    .scalar_subquery()
+                )
+                names = list(row)
+                source = select(*(literal(row[n], jobs.c[n].type) for n in names)).where(
+                    queued < max_queued
+                )
+                statement = insert(jobs).from_select(names, source).returning(jobs.c.id)
+                if conn.execute(statement).first() is None:  # (rowcount: -1 on psycopg)
+                    raise QueueFull(f"{max_queued} jobs are already queued")
         record = self.get(row["id"])
         assert record is not None
         return record
 
-    def create_idempotent(self, **values: Any) -> tuple[JobRecord, bool]:
+    def create_idempotent(
+        self, *, max_queued: int | None = None, **values: Any
+    ) -> tuple[JobRecord, bool]:
         """Insert, or return the existing job of the same (owner, key); True when created."""
         try:
-            return self.create(**values), True
-        except IntegrityError:
+            return self.create(max_queued=max_queued, **values), True
+        except (IntegrityError, QueueFull):
             existing = self.find_idempotent(values.get("owner_key", ""), values["idempotency_key"])
             if existing is None:
                 raise
@@ -243,15 +276,21 @@ class JobStore:
         """Record the process running this attempt."""
         return self._update(job_id, jobs.c.attempt == attempt, worker_pid=pid)
 
-    def heartbeat(self, lease_owner: str, lease_s: float) -> int:
-        """Extend the lease of every running job of this owner; the number renewed."""
+    def heartbeat(
+        self, lease_owner: str, lease_s: float, *, job_ids: list[str] | None = None
+    ) -> int:
+        """Extend the lease of running jobs of this owner (only ``job_ids``, if given).
+
+        Returns the number renewed.
+        """
+        if job_ids is not None and not job_ids:
+            return 0
         now = time.time()
+        conditions = [jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner]
+        if job_ids is not None:
+            conditions.append(jobs.c.id.in_(job_ids))
         with self._write() as conn:
-            statement = (
-                update(jobs)
-                .where(jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner)
-                .values(lease_expires_at=now + lease_s)
-            )
+            statement = update(jobs).where(*conditions).values(lease_expires_at=now + lease_s)
             return int(conn.execute(statement).rowcount)
 
     def expired_leases(self) -> list[JobRecord]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from multiprocessing.connection import Connection
 
-from service.workers.spec import JobSpec
+from service.workers.spec import InspectRequest, JobSpec
 
 
 def run_job(spec: JobSpec) -> None:
@@ -18,8 +18,8 @@ def run_job(spec: JobSpec) -> None:
     run(spec)
 
 
-def inspect_cloud(path: str, direction: tuple[float, float, float], conn: Connection) -> None:
+def inspect_cloud(path: str, request: InspectRequest, conn: Connection) -> None:
     """Upload-checking process: see ``service.workers.inspect.inspect_cloud``."""
     from service.workers.inspect import inspect_cloud as inspect
 
-    inspect(path, direction, conn)
+    inspect(path, request, conn)

@@ -1,4 +1,10 @@
-"""Read an upload in a short-lived process: format, point count, extent along a direction."""
+"""Read an upload in a short-lived process: format, point count and the job's layer plan.
+
+The layer count is the pipeline's own: the cloud's height range along the build
+direction, rotated exactly as ``slicer_core.pipeline.plan_slice`` rotates it, planned by
+``slicer_core.layers.plan_heights`` (the function ``plan_slice`` calls). The API, the
+embedded pool and the farm all read this one number from the job.
+"""
 
 from __future__ import annotations
 
@@ -6,27 +12,97 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from slicer_core.errors import SlicerError
+from service.workers.declared import declared_points
+from service.workers.spec import InspectRequest
+from slicer_core.errors import ParameterError, PointCloudError, SlicerError
 from slicer_core.io import load_point_cloud
+from slicer_core.layers import plan_heights, rotation_to_z
+from slicer_core.parameters import SliceParameters
+
+# Beyond this magnitude the squared distances of the pipeline overflow float64 (about
+# 1.8e308 = (1.3e154)^2): such a cloud would slice every layer into garbage and fail at
+# the end, so it is refused at submission.
+MAX_COORDINATE = 1e150
 
 
-def inspect_cloud(path: str, direction: tuple[float, float, float], conn: Connection) -> None:
-    """Process entry: send ``("ok", facts)`` or ``("error", type, title, message)``."""
+class LimitError(Exception):
+    """The upload is readable but beyond a configured limit (422 naming ``field``)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+def planned_layers(points: NDArray[np.float64], parameters: SliceParameters) -> int:
+    """The number of layers ``plan_slice`` plans for this cloud and these parameters.
+
+    Raises LimitError (field ``layer_thickness`` or ``layers``) beyond ``max_layers``.
+    """
+    rotation = rotation_to_z(parameters.build_direction)
+    identity = np.array_equal(rotation, np.eye(3))  # exactly as plan_slice rotates
+    z = points[:, 2] if identity else (points @ rotation.T)[:, 2]
+    z_min, z_max = float(z.min()), float(z.max())
+    thickness = parameters.layer_thickness
+    field = "layer_thickness" if thickness is not None else "layers"
+    extent = z_max - z_min
+    # math.ceil inside plan_heights overflows on an infinite ratio (a denormal thickness):
+    # a ratio this far above the limit is refused before the planner is asked
+    if thickness is not None and extent > 0 and not extent / thickness <= 2 * parameters.max_layers:
+        raise LimitError(
+            field,
+            f"layer_thickness={thickness:g} would cut more than {parameters.max_layers} layers"
+            f" over a height of {extent:g} (max_layers={parameters.max_layers})",
+        )
+    try:
+        heights, _ = plan_heights(
+            z_min,
+            z_max,
+            layers=parameters.layers,
+            layer_thickness=thickness,
+            max_layers=parameters.max_layers,
+        )
+    except ParameterError as error:
+        raise LimitError(field, f"{error} (max_layers={parameters.max_layers})") from None
+    return len(heights)
+
+
+def facts_of(path: str, request: InspectRequest) -> dict[str, Any]:
+    """Format, points, dropped rows and planned layers of the upload (raises on a problem)."""
+    declared = declared_points(path)
+    if declared is not None and declared > request.max_points:
+        raise LimitError(
+            "file",
+            f"the file declares {declared} points, more than max_points={request.max_points}",
+        )
+    cloud = load_point_cloud(path)
+    points = cloud.points
+    if len(points) > request.max_points:
+        raise LimitError("file", f"{len(points)} points exceed max_points={request.max_points}")
+    largest = float(np.abs(points).max())
+    if not largest <= MAX_COORDINATE:
+        raise PointCloudError(
+            f"a coordinate of magnitude {largest:g} is beyond {MAX_COORDINATE:g}, the largest"
+            " the slicer computes with (rescale the cloud, e.g. to millimetres or metres)"
+        )
+    parameters = SliceParameters(**request.parameters, max_layers=request.max_layers)
+    return {
+        "format": cloud.format,
+        "points": len(points),
+        "dropped": cloud.dropped_total,
+        "layers": planned_layers(points, parameters),
+    }
+
+
+def inspect_cloud(path: str, request: InspectRequest, conn: Connection) -> None:
+    """Process entry: send ``("ok", facts)``, ``("limit", field, message)`` or
+    ``("error", type, title, message)``."""
     reply: tuple[Any, ...]
     try:
-        cloud = load_point_cloud(path)
-        heights = cloud.points @ np.asarray(direction, dtype=np.float64)
-        extent = float(heights.max() - heights.min()) if len(heights) else 0.0
-        reply = (
-            "ok",
-            {
-                "format": cloud.format,
-                "points": len(cloud.points),
-                "dropped": cloud.dropped_total,
-                "extent": extent,
-            },
-        )
+        reply = ("ok", facts_of(path, request))
+    except LimitError as error:
+        reply = ("limit", error.field, str(error))
     except SlicerError as error:
         reply = ("error", type(error).__name__, error.title, str(error))
     except Exception as error:

@@ -21,3 +21,12 @@ class JobSpec:
     input_name: str = "input"
     nice: int = 0
     hooks: str | None = None
+
+
+@dataclass(frozen=True)
+class InspectRequest:
+    """What the upload-checking process is told: the job's parameters and the limits."""
+
+    parameters: dict[str, Any]
+    max_layers: int
+    max_points: int

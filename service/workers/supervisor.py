@@ -148,20 +148,38 @@ class Supervisor:
         now = time.monotonic()
         if now - self._last_heartbeat >= min(self.settings.lease_s / 3, 1.0):
             self._last_heartbeat = now
-            self.store.heartbeat(self.owner, self.settings.lease_s)
+            # only the attempts held here: a job whose attempt was lost to this
+            # supervisor must let its lease expire, so that it is recovered
+            self.store.heartbeat(self.owner, self.settings.lease_s, job_ids=list(self._attempts))
             self._recover_expired()
         self._fill()
 
     def _reap(self) -> None:
+        """Settle every attempt whose process has ended.
+
+        An attempt is forgotten only once its outcome is recorded: when the store write
+        fails (a full disk, a lost connection) it stays here and is settled again on the
+        next tick, so its job can never be left ``running`` with nobody to settle it.
+        """
         for job_id, attempt in list(self._attempts.items()):
             if attempt.process.is_alive():
                 continue
             attempt.process.join()
+            try:
+                self._settle(attempt)
+            except Exception:
+                log.exception(
+                    "could not settle a finished job process; retrying",
+                    extra={"job_id": job_id, "attempt": attempt.attempt},
+                )
+                continue
             del self._attempts[job_id]
-            self._settle(attempt)
-            record = self.store.get(job_id)
-            if record is not None and record.status.finished and self.on_finished:
-                self.on_finished(record)
+            try:
+                record = self.store.get(job_id)
+                if record is not None and record.status.finished and self.on_finished:
+                    self.on_finished(record)
+            except Exception:
+                log.exception("could not report a finished job", extra={"job_id": job_id})
 
     def _settle(self, attempt: _Attempt) -> None:
         """Decide the fate of a job whose process has ended without committing."""

@@ -89,13 +89,14 @@ class Live:
 
 
 @contextmanager
-def live_server(settings: Settings, **headers: str) -> Iterator[Live]:
+def live_server(settings: Settings, *, run_workers: bool = True, **headers: str) -> Iterator[Live]:
     """Run ``create_app(settings)`` under uvicorn in a thread; stop it on exit."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
-    config = uvicorn.Config(create_app(settings), log_config=None, access_log=False, lifespan="on")
+    app = create_app(settings, run_workers=run_workers)
+    config = uvicorn.Config(app, log_config=None, access_log=False, lifespan="on")
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()

@@ -20,7 +20,7 @@ from service.api.deps import (
     SettingsDep,
     StoreDep,
 )
-from service.api.problems import ProblemError, problem_responses
+from service.api.problems import ProblemError, field_error, problem_responses
 from service.api.routes.lookup import get_own_job
 from service.api.schemas import JobPublic, JobsPublic
 from service.api.submission import (
@@ -31,7 +31,9 @@ from service.api.submission import (
 )
 from service.api.uploads import receive_upload
 from service.files import fsync_dir, safe_suffix
-from service.store import JobRecord, JobStatus
+from service.settings import Settings
+from service.store import JobRecord, JobStatus, QueueFull
+from service.workers.hooks import FaultHooks
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -84,7 +86,7 @@ def _accepted(record: JobRecord, response: Response, *, replayed: bool) -> JobPu
     operation_id="createJob",
     status_code=202,
     summary="Submit a cloud for slicing",
-    responses=problem_responses(400, 401, 413, 415, 422, 429),
+    responses=problem_responses(400, 401, 413, 415, 422, 429, 507),
     openapi_extra=_UPLOAD_BODY,
 )
 async def create_job(
@@ -109,21 +111,19 @@ async def create_job(
     """Stream the upload to disk, check it reads, and queue a job (``202``, ``Location``)."""
     run = anyio.to_thread.run_sync  # store calls block: keep them off the event loop
     earlier = await run(store.find_idempotent, owner, idempotency_key) if idempotency_key else None
+    # a cheap early refusal before the upload; the insert below re-checks atomically
     if earlier is None and await run(store.queued_count) >= settings.max_queued:
-        raise ProblemError(
-            429,
-            f"{settings.max_queued} jobs are already queued; retry later",
-            title="Queue full",
-            headers={"Retry-After": str(settings.retry_after_s)},
-        )
+        raise _queue_full(settings)
     fields = frozenset({"parameters", "test_hook"} if settings.test_hooks else {"parameters"})
     upload = await receive_upload(
         request, tmp_dir=layout.tmp, max_file_bytes=settings.max_upload_bytes, text_fields=fields
     )
     assert upload.path is not None
+    job_id: str | None = None
+    kept = False  # the input folder belongs to a stored job: never remove it then
     try:
         parameters = parse_parameters(upload.fields.get("parameters"), settings)
-        hook = upload.fields.get("test_hook") or None
+        hook = _parse_hook(upload.fields.get("test_hook"))
         digest = fingerprint(upload.sha256, parameters, hook)
         if earlier is not None:
             if earlier.request_fingerprint != digest:
@@ -134,8 +134,8 @@ async def create_job(
             context,
             upload.path,
             parameters,
+            settings=settings,
             display_name=upload.filename or "upload",
-            timeout=settings.job_timeout_s,
             limiter=limiter,
         )
         check_limits(facts, parameters, settings)
@@ -158,16 +158,23 @@ async def create_job(
             "input_dropped": facts.dropped,
             "input_bytes": upload.size,
             "input_sha256": upload.sha256,
+            "layers_total": facts.layers,  # the pipeline's plan; the farm reads it too
         }
-        if idempotency_key is None:
-            record, created = await run(partial(store.create, **values)), True
-        else:
-            try:
-                record, created = await run(partial(store.create_idempotent, **values))
-            except IntegrityError:
-                raise _conflicting_key() from None
+        limit = settings.max_queued
+        try:
+            if idempotency_key is None:
+                record, created = await run(partial(store.create, max_queued=limit, **values)), True
+            else:
+                try:
+                    record, created = await run(
+                        partial(store.create_idempotent, max_queued=limit, **values)
+                    )
+                except IntegrityError:
+                    raise _conflicting_key() from None
+        except QueueFull:
+            raise _queue_full(settings) from None
+        kept = created
         if not created:
-            await run(layout.remove_job, job_id)
             if record.request_fingerprint != digest:
                 raise _conflicting_key()
             return _accepted(record, response, replayed=True)
@@ -178,6 +185,30 @@ async def create_job(
         return _accepted(record, response, replayed=False)
     finally:
         upload.path.unlink(missing_ok=True)
+        if job_id is not None and not kept:  # refused or failed after the move: no leak
+            await run(layout.remove_job, job_id)
+
+
+def _queue_full(settings: Settings) -> ProblemError:
+    return ProblemError(
+        429,
+        f"{settings.max_queued} jobs are already queued; retry later",
+        title="Queue full",
+        headers={"Retry-After": str(settings.retry_after_s)},
+    )
+
+
+def _parse_hook(text: str | None) -> str | None:
+    """The test-hook field (test servers only), checked before anything is stored."""
+    if not text:
+        return None
+    try:
+        FaultHooks.parse(text)
+    except ValueError as error:
+        raise field_error(["body", "test_hook"], str(error)) from None
+    if len(text) > 64:
+        raise field_error(["body", "test_hook"], "longer than 64 characters")
+    return text
 
 
 @router.get(

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import IO, Annotated, Any
 
 import anyio
 from fastapi import APIRouter, Header, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
+from starlette.types import Receive, Scope, Send
 
 from service.api.deps import LayoutDep, OwnerDep, StoreDep
 from service.api.problems import ProblemError, problem_responses
@@ -22,7 +26,31 @@ router = APIRouter(prefix="/jobs", tags=["results"])
 
 SVG = "image/svg+xml"
 CLI = "text/plain; charset=utf-8"
-_ERRORS = problem_responses(401, 404, 409)
+_ERRORS = problem_responses(401, 404, 409, 410)
+
+
+class OpenFileResponse(FileResponse):
+    """A ``FileResponse`` of a file opened before the response starts.
+
+    The length comes from the open file, and every byte is read from it: a DELETE (or a
+    hand) that removes the path meanwhile cannot cut the body short, as starlette's own
+    response would (it stats and opens the path only once the 200 is on its way).
+    """
+
+    def __init__(self, handle: IO[bytes], **kwargs: Any) -> None:
+        self._handle = handle
+        super().__init__(handle.name, stat_result=os.fstat(handle.fileno()), **kwargs)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        extensions = {k: v for k, v in scope.get("extensions", {}).items() if "pathsend" not in k}
+        try:
+            await super().__call__({**scope, "extensions": extensions}, receive, send)
+        finally:
+            self._handle.close()
+
+    @asynccontextmanager
+    async def _open_file(self) -> AsyncIterator[anyio.AsyncFile[bytes]]:
+        yield anyio.wrap_file(self._handle)
 
 
 def _finished(store: JobStore, layout: Layout, owner: str, job_id: str) -> tuple[JobRecord, Path]:
@@ -36,6 +64,14 @@ def _finished(store: JobStore, layout: Layout, owner: str, job_id: str) -> tuple
     return record, layout.absolute(record.result_path)
 
 
+def _gone(store: JobStore, owner: str, job_id: str) -> ProblemError:
+    """The result files are missing: 404 when the job was deleted meanwhile, else 410."""
+    get_own_job(store, owner, job_id)  # raises the 404 of a job deleted meanwhile
+    return ProblemError(
+        410, f"the result files of job {job_id} are no longer available", title="Result gone"
+    )
+
+
 def _not_modified(if_none_match: str | None, etag: str) -> bool:
     if if_none_match is None:
         return False
@@ -44,12 +80,21 @@ def _not_modified(if_none_match: str | None, etag: str) -> bool:
 
 
 def _file(
-    path: Path, media_type: str, etag: str, if_none_match: str | None, **headers: str
+    served: tuple[JobStore, str, str],
+    path: Path,
+    media_type: str,
+    etag: str,
+    if_none_match: str | None,
+    **headers: str,
 ) -> Response:
     headers = {"ETag": etag, "Cache-Control": "private, max-age=31536000, immutable", **headers}
     if _not_modified(if_none_match, etag):
         return Response(status_code=304, headers=headers)
-    return FileResponse(path, media_type=media_type, headers=headers)
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 (closed by the response)
+    except FileNotFoundError:
+        raise _gone(*served) from None
+    return OpenFileResponse(handle, media_type=media_type, headers=headers)
 
 
 def _content(media_type: str, schema: dict[str, Any]) -> dict[int | str, dict[str, Any]]:
@@ -87,6 +132,7 @@ def get_job_result(
     )
     if gzip:
         return _file(
+            (store, owner, job_id),
             folder / RESULT_JSON_GZ,
             "application/json",
             f'"{record.result_etag}-gzip"',
@@ -94,6 +140,7 @@ def get_job_result(
             **{"Content-Encoding": "gzip", "Vary": "Accept-Encoding"},
         )
     return _file(
+        (store, owner, job_id),
         folder / RESULT_JSON,
         "application/json",
         f'"{record.result_etag}"',
@@ -118,7 +165,8 @@ def get_job_result_svg(
 ) -> Response:
     """The contact sheet of all layers."""
     record, folder = _finished(store, layout, owner, job_id)
-    return _file(folder / RESULT_SVG, SVG, f'"{record.result_etag}-svg"', if_none_match)
+    etag = f'"{record.result_etag}-svg"'
+    return _file((store, owner, job_id), folder / RESULT_SVG, SVG, etag, if_none_match)
 
 
 @router.get(
@@ -139,6 +187,7 @@ def get_job_result_cli(
     record, folder = _finished(store, layout, owner, job_id)
     disposition = f'attachment; filename="{record.id}.cli"'
     return _file(
+        (store, owner, job_id),
         folder / RESULT_CLI,
         CLI,
         f'"{record.result_etag}-cli"',
@@ -163,7 +212,10 @@ async def get_job_layer_svg(
 ) -> Response:
     """A drawing of one layer's contours (404 when the index is beyond the last layer)."""
     _, folder = await anyio.to_thread.run_sync(_finished, store, layout, owner, job_id)
-    result = await anyio.to_thread.run_sync(load_result, folder / RESULT_JSON)
+    try:
+        result = await anyio.to_thread.run_sync(load_result, folder / RESULT_JSON)
+    except FileNotFoundError:
+        raise await anyio.to_thread.run_sync(_gone, store, owner, job_id) from None
     if index >= len(result.layers):
         raise ProblemError(
             404,

@@ -1,0 +1,527 @@
+"""Regression tests of issue 11 ("never stuck, never lost"): one test per case seen.
+
+Each test is named after the defect it reproduces; it failed before the fix.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from sqlalchemy.exc import OperationalError
+
+from service.files import Layout
+from service.settings import Settings
+from service.store import JobStatus, JobStore
+from service.workers.supervisor import Supervisor
+from tests.service.conftest import Live, cylinder, live_server, server_settings
+from tests.service.test_api import assert_problem
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def column(path: Path, *, height: float, points: int = 1500, seed: int = 0) -> Path:
+    """A cylinder surface from z = 0 to exactly z = ``height`` (XYZ text, full precision)."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(0.0, 2.0 * np.pi, points)
+    z = rng.uniform(0.0, height, points)
+    z[0], z[1] = 0.0, height
+    np.savetxt(path, np.column_stack([np.cos(angles), np.sin(angles), z]), fmt="%.17g")
+    return path
+
+
+def multipart(filename: bytes, content: bytes, parameters: bytes = b'{"layers": 4}') -> bytes:
+    """A multipart body written by hand (httpx percent-escapes control characters)."""
+    return (
+        b"--b0undary\r\n"
+        b'Content-Disposition: form-data; name="parameters"\r\n\r\n' + parameters + b"\r\n"
+        b"--b0undary\r\n"
+        b'Content-Disposition: form-data; name="file"; filename="' + filename + b'"\r\n'
+        b"Content-Type: application/octet-stream\r\n\r\n" + content + b"\r\n"
+        b"--b0undary--\r\n"
+    )
+
+
+MULTIPART = {"Content-Type": "multipart/form-data; boundary=b0undary"}
+
+
+# ---- defect 3: a tiny thickness -------------------------------------------------------
+
+
+def test_tiny_thickness_1e_310_is_422_not_500(live: Live, cloud: Path) -> None:
+    body = assert_problem(live.submit(cloud, '{"layer_thickness": 1e-310}'), 422)
+    assert "layer_thickness" in str(body["detail"])
+    assert any("layer_thickness" in error["loc"] for error in body["errors"])  # type: ignore[attr-defined]
+
+
+# ---- defect 7: the layer count is the pipeline's, computed once ------------------------
+
+
+def test_layer_count_direction_0_0_1000_thickness_0_01_is_138_layers(
+    live: Live, tmp_path: Path
+) -> None:
+    cloud = column(tmp_path / "c.xyz", height=1.375)
+    response = live.submit(cloud, '{"build_direction": [0, 0, 1000], "layer_thickness": 0.01}')
+    assert response.status_code == 202, response.text  # was a false 422: "137500 layers"
+    assert response.json()["progress"] == {"layers_done": 0, "layers_total": 138}
+    done = live.wait(response.json()["id"], timeout=60)
+    assert done["status"] == "succeeded", done
+    assert done["progress"] == {"layers_done": 138, "layers_total": 138}
+
+
+def test_layer_count_direction_0_0_1e_4_is_refused_at_submission(
+    live: Live, tmp_path: Path
+) -> None:
+    cloud = column(tmp_path / "c.xyz", height=1.0)
+    # 20000 real layers: the unnormalised direction made it look like 2 (then the worker failed)
+    parameters = '{"build_direction": [0, 0, 1e-4], "layer_thickness": 5e-5}'
+    body = assert_problem(live.submit(cloud, parameters), 422)
+    assert "layer_thickness" in str(body["detail"])
+    assert "max_layers=10000" in str(body["detail"])
+
+
+def test_layer_count_extent_0_9_thickness_0_03_is_the_librarys_30(tmp_path: Path) -> None:
+    from slicer_core.io import load_point_cloud
+    from slicer_core.parameters import SliceParameters
+    from slicer_core.pipeline import plan_slice
+
+    cloud = column(tmp_path / "c.xyz", height=0.9)
+    library = plan_slice(load_point_cloud(cloud).points, SliceParameters(layer_thickness=0.03))
+    assert library.layers == 30
+    with live_server(server_settings(tmp_path / "data", max_layers=30)) as live:
+        response = live.submit(cloud, '{"layer_thickness": 0.03}')
+        assert response.status_code == 202, response.text  # the API counted 31 > 30
+        assert response.json()["progress"]["layers_total"] == 30
+        done = live.wait(response.json()["id"])
+        assert done["progress"] == {"layers_done": 30, "layers_total": 30}
+
+
+def test_layer_count_the_farm_reads_the_number_stored_at_submission(
+    live: Live, tmp_path: Path
+) -> None:
+    pytest.importorskip("celery")
+    from service.farm.tasks import planned_layers
+
+    cloud = column(tmp_path / "c.xyz", height=0.9)
+    job = live.submit(cloud, '{"layer_thickness": 0.03}').json()
+    store = JobStore(live.settings.resolved_database_url)
+    try:
+        record = store.get(job["id"])
+        assert record is not None
+        assert planned_layers(record) == record.layers_total == 30
+    finally:
+        store.close()
+    live.wait(job["id"])
+
+
+# ---- defect 9: the smaller ones ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("parameters", "field"),
+    [
+        ('{"layers": true}', "layers"),
+        ('{"neighbors": true}', "neighbors"),
+        ('{"layer_thickness": true}', "layer_thickness"),
+        ('{"build_direction": [0, 0, true]}', "build_direction"),
+        ('{"layers": 2.5}', "layers"),
+    ],
+)
+def test_layers_true_is_422_not_1_layer(
+    live: Live, cloud: Path, parameters: str, field: str
+) -> None:
+    body = assert_problem(live.submit(cloud, parameters), 422)
+    assert any(field in map(str, error["loc"]) for error in body["errors"])  # type: ignore[attr-defined]
+
+
+def test_coordinates_near_1e300_are_422_at_submission(live: Live, tmp_path: Path) -> None:
+    huge = tmp_path / "huge.xyz"
+    rng = np.random.default_rng(0)
+    np.savetxt(huge, rng.uniform(-1.0, 1.0, (500, 3)) * 1e300, fmt="%.17g")
+    body = assert_problem(live.submit(huge), 422)
+    assert "1e+150" in str(body["detail"])
+
+
+def test_500_body_carries_the_request_id(tmp_path: Path) -> None:
+    import anyio
+
+    from service.main import create_app
+
+    app = create_app(server_settings(tmp_path / "data"), run_workers=False)
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    async def call() -> httpx.Response:
+        transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
+        async with httpx.AsyncClient(transport=transport, base_url="http://test") as client:
+            return await client.get("/boom", headers={"X-Request-ID": "req-500"})
+
+    response = anyio.run(call)
+    body = assert_problem(response, 500)
+    assert body["request_id"] == "req-500"
+    assert "a bug" not in response.text  # no internals leak
+
+
+@contextmanager
+def small_disk(path: Path, size: str) -> Iterator[Path]:
+    """A tmpfs of ``size`` at ``path`` (root only; skip with the reason otherwise)."""
+    path.mkdir(parents=True, exist_ok=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {mounted.stderr.strip() or 'mount failed'}")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+def test_full_disk_during_upload_is_507(tmp_path: Path) -> None:
+    with small_disk(tmp_path / "disk", "3m") as disk:
+        big = cylinder(tmp_path / "big.xyz", points=200_000)  # about 5 MB of text
+        small = cylinder(tmp_path / "small.xyz", points=500)
+        with live_server(server_settings(disk / "data")) as live:
+            response = live.submit(big)
+            body = assert_problem(response, 507)
+            assert body["title"] == "Insufficient storage"
+            assert list((disk / "data" / "tmp").iterdir()) == []  # the partial file is gone
+            accepted = live.submit(small)  # the space is back at once
+            assert accepted.status_code == 202, accepted.text
+            assert live.wait(accepted.json()["id"])["status"] == "succeeded"
+
+
+# ---- defect 2: the queue limit under concurrency ----------------------------------------
+
+
+def test_queue_limit_holds_under_50_concurrent_posts(tmp_path: Path) -> None:
+    queue_limit_holds_under_50_concurrent_posts(tmp_path)
+
+
+def queue_limit_holds_under_50_concurrent_posts(tmp_path: Path, **overrides: Any) -> None:
+    """At most ``max_queued=5`` of 50 simultaneous submissions are queued, the rest 429."""
+    cloud = cylinder(tmp_path / "c.xyz", points=300)
+    settings = server_settings(tmp_path / "data", max_queued=5, retry_after_s=3, **overrides)
+    with live_server(settings, run_workers=False) as live:
+        start = threading.Barrier(50)
+
+        def post(_: int) -> httpx.Response:
+            with httpx.Client(base_url=live.url, timeout=60) as client, open(cloud, "rb") as f:
+                start.wait()
+                return client.post("/v1/jobs", files={"file": ("c.xyz", f)})
+
+        with ThreadPoolExecutor(50) as pool:
+            responses = list(pool.map(post, range(50)))
+        statuses = sorted(response.status_code for response in responses)
+        assert statuses.count(202) == 5, statuses
+        assert statuses.count(429) == 45, statuses
+        for response in responses:
+            if response.status_code == 429:
+                assert response.headers["retry-after"] == "3"
+        store = JobStore(settings.resolved_database_url)
+        try:
+            assert store.queued_count() == 5
+        finally:
+            store.close()
+        assert len(list((settings.data_dir / "inputs").iterdir())) == 5  # refused: no input kept
+
+
+# ---- defect 4: a NUL in the filename; a failed insert leaks nothing --------------------
+
+
+def test_nul_in_the_filename_is_422_and_leaves_no_input(tmp_path: Path) -> None:
+    nul_in_the_filename_is_422_and_leaves_no_input(tmp_path)
+
+
+def nul_in_the_filename_is_422_and_leaves_no_input(tmp_path: Path, **overrides: Any) -> None:
+    """A NUL byte in the upload's filename (PostgreSQL refused it with a 500 and a leak)."""
+    content = cylinder(tmp_path / "c.xyz", points=300).read_bytes()
+    with live_server(server_settings(tmp_path / "data", **overrides)) as live:
+        response = live.client.post(
+            "/v1/jobs", content=multipart(b"a\x00b.xyz", content), headers=MULTIPART
+        )
+        body = assert_problem(response, 422)
+        assert "filename" in str(body["detail"])
+        assert list((tmp_path / "data" / "inputs").iterdir()) == []
+        assert list((tmp_path / "data" / "tmp").iterdir()) == []
+
+
+def test_a_failed_insert_leaves_no_input_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def refuse(self: JobStore, **values: Any) -> None:
+        raise OperationalError("INSERT", {}, Exception("the store refused the row"))
+
+    cloud = cylinder(tmp_path / "c.xyz", points=300)
+    with live_server(server_settings(tmp_path / "data")) as live:
+        monkeypatch.setattr(JobStore, "create", refuse)
+        assert_problem(live.submit(cloud), 500)
+        assert_problem(live.submit(cloud, headers={"Idempotency-Key": "k-1"}), 500)
+        assert list((tmp_path / "data" / "inputs").iterdir()) == []
+
+
+# ---- defect 5: DELETE racing result reads ----------------------------------------------
+
+
+def test_delete_racing_result_reads_gives_no_500_and_no_truncated_200(tmp_path: Path) -> None:
+    cloud = cylinder(tmp_path / "c.xyz", points=800)
+    with live_server(server_settings(tmp_path / "data")) as live:
+        ids = [live.submit(cloud, '{"layers": 3}').json()["id"] for _ in range(30)]
+        paths = ["result", "result.svg", "result.cli", "layers/1.svg"]
+        whole: dict[tuple[str, str], bytes] = {}
+        for job_id in ids:
+            assert live.wait(job_id, timeout=120)["status"] == "succeeded"
+            for path in paths:
+                whole[job_id, path] = live.client.get(f"/v1/jobs/{job_id}/{path}").content
+        seen: list[tuple[int, bool]] = []
+        with httpx.Client(base_url=live.url, timeout=60) as client:
+            for job_id in ids:
+                start = threading.Barrier(25)
+
+                def read(i: int, job_id: str = job_id, start: threading.Barrier = start) -> None:
+                    path = paths[i % len(paths)]
+                    start.wait()
+                    response = client.get(f"/v1/jobs/{job_id}/{path}")
+                    complete = response.content == whole[job_id, path]
+                    seen.append((response.status_code, response.status_code != 200 or complete))
+
+                def delete(job_id: str = job_id, start: threading.Barrier = start) -> None:
+                    start.wait()
+                    assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
+
+                with ThreadPoolExecutor(25) as pool:
+                    futures = [pool.submit(read, i) for i in range(24)] + [pool.submit(delete)]
+                    for future in futures:
+                        future.result()
+        statuses = {status for status, _ in seen}
+        assert statuses <= {200, 404, 410}, statuses
+        assert all(complete for _, complete in seen), "a 200 had a truncated body"
+        assert len(seen) == 30 * 24
+
+
+def test_result_files_deleted_by_hand_are_410(live: Live, cloud: Path) -> None:
+    job = live.submit(cloud, '{"layers": 3}').json()
+    done = live.wait(job["id"])
+    assert done["status"] == "succeeded"
+    shutil.rmtree(live.settings.data_dir / "results" / job["id"])
+    for path in ("result", "result.svg", "result.cli", "layers/0.svg"):
+        assert_problem(live.client.get(f"/v1/jobs/{job['id']}/{path}"), 410)
+    assert live.client.delete(f"/v1/jobs/{job['id']}").status_code == 204
+    assert_problem(live.client.get(f"/v1/jobs/{job['id']}/result"), 404)
+
+
+# ---- defect 6: the declared point count, before decoding ------------------------------
+
+
+def _files(tmp_path: Path, points: np.ndarray[Any, Any]) -> dict[str, Path]:
+    import laspy
+
+    from tests.io.writers import pcd_bytes, ply_bytes
+
+    files = {
+        "ply": tmp_path / "c.ply",
+        "pcd": tmp_path / "c.pcd",
+        "off": tmp_path / "c.off",
+        "npy": tmp_path / "c.npy",
+        "las": tmp_path / "c.las",
+        "laz": tmp_path / "c.laz",
+    }
+    files["ply"].write_bytes(ply_bytes(points))
+    files["pcd"].write_bytes(pcd_bytes(points))
+    rows = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in points)
+    files["off"].write_text(f"OFF\n{len(points)} 0 0\n{rows}\n")
+    np.save(files["npy"], points)
+    for kind in ("las", "laz"):
+        las = laspy.create(point_format=0, file_version="1.2")
+        las.header.scales = [0.001] * 3
+        las.x, las.y, las.z = points[:, 0], points[:, 1], points[:, 2]
+        las.write(files[kind])
+    return files
+
+
+@pytest.mark.parametrize("kind", ["ply", "pcd", "las", "laz", "off", "npy"])
+def test_declared_point_count_is_checked_before_decoding(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str
+) -> None:
+    from service.workers.inspect import LimitError, facts_of
+    from service.workers.spec import InspectRequest
+
+    points = np.random.default_rng(0).uniform(0.0, 1.0, (100, 3))
+    path = _files(tmp_path, points)[kind]
+    request = InspectRequest(parameters={"layers": 4}, max_layers=100, max_points=1000)
+    assert facts_of(str(path), request)["points"] == 100  # the file reads
+
+    def never(*_: object, **__: object) -> None:
+        raise AssertionError("decoded although the header declares too many points")
+
+    monkeypatch.setattr("service.workers.inspect.load_point_cloud", never)
+    with pytest.raises(LimitError, match="declares 100 points, more than max_points=99"):
+        facts_of(str(path), InspectRequest(parameters={}, max_layers=100, max_points=99))
+
+
+def _lzf_zeros(size: int) -> bytes:
+    """An LZF stream that expands to ``size`` zero bytes (one literal, then back-references)."""
+    chunks, rest = divmod(size - 1, 264)
+    stream = b"\x00\x00" + b"\xe0\xff\x00" * chunks  # each copies 264 bytes from 1 back
+    if rest >= 9:
+        stream += bytes([0xE0, rest - 9, 0x00])
+    elif rest >= 3:
+        stream += bytes([(rest - 2) << 5, 0x00])
+    else:
+        stream += bytes([rest - 1]) + b"\x00" * rest if rest else b""
+    return stream
+
+
+def test_a_60m_point_compressed_pcd_is_refused_within_200_mb(tmp_path: Path) -> None:
+    points = 60_000_000
+    body = _lzf_zeros(points * 12)
+    header = (
+        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {points}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\n"
+        "DATA binary_compressed\n"
+    ).encode()
+    import struct
+
+    path = tmp_path / "bomb.pcd"
+    path.write_bytes(header + struct.pack("<II", len(body), points * 12) + body)
+    assert path.stat().st_size < 9_000_000
+    script = (
+        "import sys\n"
+        "from service.workers.inspect import LimitError, facts_of\n"
+        "from service.workers.spec import InspectRequest\n"
+        "request = InspectRequest(parameters={}, max_layers=10000, max_points=50_000_000)\n"
+        "try:\n"
+        "    facts_of(sys.argv[1], request)\n"
+        "    print('accepted')\n"
+        "except LimitError as error:\n"
+        "    print('refused:', error)\n"
+        # VmHWM: this process's peak (ru_maxrss would include pytest's, inherited by fork)
+        "status = open('/proc/self/status').read().split('VmHWM:')[1]\n"
+        "print(int(status.split()[0]))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(path)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    verdict, peak_kib = done.stdout.strip().splitlines()
+    assert verdict.startswith("refused:") and "60000000" in verdict, verdict
+    assert int(peak_kib) < 200 * 1024, f"peak {int(peak_kib) // 1024} MB"
+
+
+# ---- defect 1: a job stuck `running` when the settle write fails ------------------------
+
+
+@pytest.fixture
+def world(tmp_path: Path) -> Iterator[tuple[Settings, JobStore, Layout, Path]]:
+    settings = server_settings(tmp_path / "data", job_timeout_s=30.0)
+    layout = Layout(settings.data_dir)
+    layout.create()
+    store = JobStore(settings.resolved_database_url)
+    yield settings, store, layout, cylinder(tmp_path / "c.xyz", points=1500)
+    store.close()
+
+
+def _enqueue(store: JobStore, layout: Layout, cloud: Path, *, hook: str | None = None) -> str:
+    job_id = uuid.uuid4().hex
+    target = layout.input_path(job_id, ".xyz")
+    target.parent.mkdir(parents=True)
+    shutil.copy(cloud, target)
+    store.create(
+        id=job_id,
+        parameters=json.dumps({"layers": 4}),
+        test_hook=hook,
+        input_path=layout.relative(target),
+        input_name="c.xyz",
+        input_format="xyz",
+        input_points=1500,
+        input_bytes=target.stat().st_size,
+        input_sha256="0" * 64,
+    )
+    return job_id
+
+
+def _wait_finished(store: JobStore, job_id: str, timeout: float) -> JobStatus:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        record = store.get(job_id)
+        if record is not None and record.status.finished:
+            return record.status
+        time.sleep(0.05)
+    record = store.get(job_id)
+    raise AssertionError(f"job stuck: {record}")
+
+
+@pytest.mark.parametrize("failing", ["retry_or_fail", "cancelled"])
+def test_a_failed_settle_write_is_retried_and_the_job_is_never_stuck_running(
+    world: tuple[Settings, JobStore, Layout, Path],
+    monkeypatch: pytest.MonkeyPatch,
+    failing: str,
+) -> None:
+    settings, store, layout, cloud = world
+    # slow:5 sleeps in the job process after a layer: the cancel is the supervisor's own
+    hook = "die-once" if failing == "retry_or_fail" else "slow:5"
+    job_id = _enqueue(store, layout, cloud, hook=hook)
+    real = getattr(JobStore, failing)
+    failures = {"left": 2}
+
+    def flaky(self: JobStore, *args: Any, **kwargs: Any) -> Any:
+        if failures["left"] and self is supervisor.store:
+            failures["left"] -= 1
+            raise OperationalError("UPDATE", {}, Exception("database or disk is full"))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(JobStore, failing, flaky)
+    supervisor = Supervisor(settings, store, layout)
+    supervisor.start()
+    try:
+        if failing == "cancelled":  # DELETE of a running job whose settle write fails
+            deadline = time.monotonic() + 20
+            while (record := store.get(job_id)) is None or record.layers_done < 1:
+                assert time.monotonic() < deadline
+                time.sleep(0.02)
+            store.request_cancel(job_id)
+        status = _wait_finished(store, job_id, timeout=30)
+    finally:
+        supervisor.stop()
+    assert failures["left"] == 0  # the writes did fail
+    expected = JobStatus.SUCCEEDED if failing == "retry_or_fail" else JobStatus.CANCELLED
+    assert status == expected
+    if failing == "retry_or_fail":
+        record = store.get(job_id)
+        assert record is not None and record.attempt == 2
+
+
+def test_the_heartbeat_renews_only_the_attempts_a_supervisor_holds(
+    world: tuple[Settings, JobStore, Layout, Path],
+) -> None:
+    settings, store, layout, cloud = world
+    lost = _enqueue(store, layout, cloud)
+    supervisor = Supervisor(settings, store, layout)
+    assert store.claim_next(supervisor.owner, lease_s=0.2) is not None  # held by nobody
+    time.sleep(0.3)
+    supervisor.tick()  # renews nothing it does not run, so the lost attempt is recovered
+    supervisor.run_burst(timeout=60)
+    assert _wait_finished(store, lost, timeout=1) == JobStatus.SUCCEEDED
+    supervisor.stop()
