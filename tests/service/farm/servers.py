@@ -20,11 +20,17 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-import pytest
-
 
 def unavailable(reason: str) -> None:
-    """Skip (or, in CI, fail) the requesting test because a server is missing."""
+    """Skip (or, in CI, fail) the requesting test because a server is missing.
+
+    pytest is imported here only: the install smoke test (``install_smoke.py``) uses
+    these servers from a venv without the test extras, where this raises instead.
+    """
+    try:
+        import pytest
+    except ModuleNotFoundError:
+        raise RuntimeError(reason) from None
     if os.environ.get("CI"):
         pytest.fail(f"{reason} (CI is set, so this is an error, not a skip)", pytrace=False)
     pytest.skip(reason)
