@@ -47,6 +47,15 @@ class Settings(BaseSettings):
     job_nice: int = Field(10, ge=0, le=19, description="Niceness of job processes (API first).")
     poll_interval_s: float = Field(0.1, gt=0, description="Supervisor loop period.")
     retry_after_s: int = Field(5, ge=1, description="Retry-After of a 429.")
+    header_timeout_s: float = Field(
+        20.0, gt=0, description="Close a connection whose request headers take longer."
+    )
+    body_timeout_s: float = Field(
+        30.0, gt=0, description="Close a connection whose request body stalls this long."
+    )
+    max_connections: int = Field(
+        512, ge=1, description="Concurrent connections; beyond, requests get 503 at once."
+    )
     test_hooks: bool = Field(
         False, description="Honour test-only fault hooks (never in production)."
     )

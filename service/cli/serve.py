@@ -28,12 +28,24 @@ def run(args: argparse.Namespace) -> int:
 
     settings = Settings()
     configure_logging(settings.log_level)
-    uvicorn.run(
-        create_app(settings),
-        host=args.host,
-        port=args.port,
-        log_config=None,
-        access_log=False,
-        timeout_graceful_shutdown=10,
-    )
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, **uvicorn_options(settings))
     return 0
+
+
+def uvicorn_options(settings: Any) -> dict[str, Any]:
+    """uvicorn's options of the service (also used by the tests' servers).
+
+    Read timeouts on headers and bodies (``TimedH11Protocol``) close stalled clients,
+    and ``limit_concurrency`` caps the connections (and so the descriptors and temp
+    files) they can hold: beyond it requests get 503 at once.
+    """
+    from service.api.protocol import TimedH11Protocol
+
+    return {
+        "http": TimedH11Protocol.with_timeouts(settings.header_timeout_s, settings.body_timeout_s),
+        "limit_concurrency": settings.max_connections,
+        "timeout_keep_alive": 5,
+        "log_config": None,
+        "access_log": False,
+        "timeout_graceful_shutdown": 10,
+    }

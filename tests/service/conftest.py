@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import uvicorn
 
+from service.cli.serve import uvicorn_options
 from service.main import create_app
 from service.settings import Settings
 
@@ -96,7 +97,7 @@ def live_server(settings: Settings, *, run_workers: bool = True, **headers: str)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     app = create_app(settings, run_workers=run_workers)
-    config = uvicorn.Config(app, log_config=None, access_log=False, lifespan="on")
+    config = uvicorn.Config(app, lifespan="on", **uvicorn_options(settings))
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()

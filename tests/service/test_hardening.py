@@ -525,3 +525,89 @@ def test_the_heartbeat_renews_only_the_attempts_a_supervisor_holds(
     supervisor.run_burst(timeout=60)
     assert _wait_finished(store, lost, timeout=1) == JobStatus.SUCCEEDED
     supervisor.stop()
+
+
+# ---- defect 8: connection timeouts and a connection limit ------------------------------
+
+
+def _stall(port: int, kind: str) -> Any:
+    import socket
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    if kind == "headers":
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: test\r\nX-Slow: ")
+    else:
+        head = (
+            b"POST /v1/jobs HTTP/1.1\r\nHost: test\r\nContent-Length: 100000\r\n"
+            b"Content-Type: multipart/form-data; boundary=b0undary\r\n\r\n"
+        )
+        sock.sendall(
+            head + b"--b0undary\r\n"
+            b'Content-Disposition: form-data; name="file"; filename="c.xyz"\r\n\r\n1 2 3\n'
+        )
+    return sock
+
+
+def _closed_within(sock: Any, seconds: float) -> bool:
+    sock.settimeout(seconds)
+    try:
+        while True:
+            data = sock.recv(65536)
+            if not data:
+                return True
+    except TimeoutError:
+        return False
+    except OSError:
+        return True  # reset
+    finally:
+        sock.close()
+
+
+def test_stalled_connections_are_closed_by_header_and_body_read_timeouts(tmp_path: Path) -> None:
+    settings = server_settings(tmp_path / "data", header_timeout_s=1.0, body_timeout_s=1.0)
+    with live_server(settings) as live:
+        port = int(live.url.rsplit(":", 1)[1])
+        headers, body = _stall(port, "headers"), _stall(port, "body")
+        started = time.monotonic()
+        assert _closed_within(headers, 10), "half-sent headers held the connection"
+        assert _closed_within(body, 10), "a stalled upload held the connection"
+        assert time.monotonic() - started < 5
+        deadline = time.monotonic() + 5
+        while list((tmp_path / "data" / "tmp").iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert list((tmp_path / "data" / "tmp").iterdir()) == []  # the temp file is gone
+        assert live.client.get("/healthz").status_code == 200
+
+
+def test_healthz_answers_within_100_ms_while_300_stalled_clients_hold_connections(
+    tmp_path: Path,
+) -> None:
+    with live_server(server_settings(tmp_path / "data")) as live:
+        port = int(live.url.rsplit(":", 1)[1])
+        stalled = [_stall(port, "headers" if i % 2 else "body") for i in range(300)]
+        try:
+            time.sleep(0.5)
+            timings = []
+            for _ in range(5):
+                started = time.perf_counter()
+                assert httpx.get(f"{live.url}/healthz", timeout=5).status_code == 200
+                timings.append(time.perf_counter() - started)
+            assert sorted(timings)[2] < 0.1, timings
+        finally:
+            for sock in stalled:
+                sock.close()
+
+
+def test_beyond_max_connections_requests_are_503_at_once(tmp_path: Path) -> None:
+    with live_server(server_settings(tmp_path / "data", max_connections=20)) as live:
+        port = int(live.url.rsplit(":", 1)[1])
+        stalled = [_stall(port, "headers") for _ in range(25)]
+        try:
+            time.sleep(0.3)
+            started = time.perf_counter()
+            response = httpx.get(f"{live.url}/healthz", timeout=5)
+            assert response.status_code == 503
+            assert time.perf_counter() - started < 1.0
+        finally:
+            for sock in stalled:
+                sock.close()
