@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import time
 import uuid
 from pathlib import Path
 
@@ -70,6 +71,18 @@ class Layout:
     def attempt_dir(self, job_id: str, attempt: int) -> Path:
         """The result folder of one attempt (an orphaned attempt writes only here)."""
         return self.results / job_id / f"attempt-{attempt}"
+
+    def sweep_tmp(self, older_than_s: float) -> int:
+        """Remove temp uploads not touched for ``older_than_s`` (left by a crash); how many."""
+        removed, cutoff = 0, time.time() - older_than_s
+        for path in self.tmp.glob("upload-*"):
+            try:
+                if path.stat().st_mtime < cutoff:
+                    path.unlink()
+                    removed += 1
+            except FileNotFoundError:
+                pass
+        return removed
 
     def remove_job(self, job_id: str) -> None:
         """Delete a job's input and results."""

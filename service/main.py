@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
 import gc
+import logging
 import multiprocessing.forkserver
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -24,6 +26,21 @@ from service.store import JobStore
 from service.workers.supervisor import Supervisor, process_context
 
 API_VERSION = "1.0.0"
+log = logging.getLogger("slicer.api")
+
+
+async def _sweep_tmp(layout: Layout, settings: Settings) -> None:
+    """Remove temp uploads left by a crash, at startup and then hourly.
+
+    A live upload's file may sit untouched while it is inspected (up to
+    ``job_timeout_s``), so only files older than that and an hour more are removed.
+    """
+    while True:
+        try:
+            await anyio.to_thread.run_sync(layout.sweep_tmp, settings.job_timeout_s + 3600)
+        except OSError:
+            log.exception("could not sweep the temp uploads")
+        await asyncio.sleep(3600)
 
 
 def create_app(settings: Settings | None = None, *, run_workers: bool = True) -> FastAPI:
@@ -55,6 +72,7 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         app.state.process_context = context
         app.state.supervisor = supervisor
         app.state.inspect_limiter = anyio.CapacityLimiter(max(2, settings.workers))
+        sweeper = asyncio.create_task(_sweep_tmp(layout, settings), name="slicer-tmp-sweeper")
         # startup objects (numpy, numba, pydantic schemas) never die: keep them out of the
         # collector's full passes, which otherwise stall every request for ~0.1 s
         gc.collect()
@@ -62,6 +80,7 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         try:
             yield
         finally:
+            sweeper.cancel()
             if supervisor is not None:
                 await anyio.to_thread.run_sync(supervisor.stop)
             store.close()

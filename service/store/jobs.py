@@ -210,8 +210,11 @@ class JobStore:
             return conn.execute(statement).rowcount == 1
 
     def check_writable(self) -> None:
-        """Raise unless a write to the store commits (for /readyz)."""
+        """Raise unless the jobs table reads and a write to the store commits (/readyz)."""
         with self._write() as conn:
+            conn.execute(
+                select(func.count()).select_from(jobs).where(jobs.c.status == "queued")
+            ).scalar_one()
             value = str(time.time())
             done = conn.execute(
                 update(service_meta).where(service_meta.c.key == "ready").values(value=value)

@@ -6,6 +6,7 @@ Each test is named after the defect it reproduces; it failed before the fix.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -611,3 +612,33 @@ def test_beyond_max_connections_requests_are_503_at_once(tmp_path: Path) -> None
         finally:
             for sock in stalled:
                 sock.close()
+
+
+def test_readyz_is_503_while_the_jobs_table_is_corrupt(tmp_path: Path) -> None:
+    import sqlite3
+
+    with live_server(server_settings(tmp_path / "data")) as live:
+        assert live.client.get("/readyz").status_code == 200
+        database = sqlite3.connect(tmp_path / "data" / "jobs.sqlite3")
+        database.execute("ALTER TABLE jobs RENAME TO jobs_damaged")
+        database.commit()
+        database.close()
+        body = assert_problem(live.client.get("/readyz"), 503)
+        assert "store" in str(body["detail"])
+
+
+def test_temp_uploads_left_by_a_crash_are_swept_at_startup(tmp_path: Path) -> None:
+    tmp = tmp_path / "data" / "tmp"
+    tmp.mkdir(parents=True)
+    left, fresh = tmp / "upload-left.xyz", tmp / "upload-fresh.xyz"
+    left.write_bytes(b"1 2 3\n")
+    fresh.write_bytes(b"1 2 3\n")
+    old = time.time() - 3 * 3600
+    os.utime(left, (old, old))
+    with live_server(server_settings(tmp_path / "data", job_timeout_s=60)) as live:
+        deadline = time.monotonic() + 5
+        while left.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not left.exists()
+        assert fresh.exists()  # (an upload in flight is never taken)
+        assert live.client.get("/healthz").status_code == 200
