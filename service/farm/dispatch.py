@@ -18,13 +18,11 @@ import threading
 import time
 
 from kombu.exceptions import ChannelError
-from sqlalchemy import select
 
 from service.farm.app import JOBS_QUEUE, SlicerCelery, create_celery
 from service.farm.tasks import send_job
 from service.settings import Settings
 from service.store import JobStatus, JobStore
-from service.store.tables import jobs
 
 log = logging.getLogger("slicer.farm")
 
@@ -74,23 +72,17 @@ class Dispatcher:
         """One round: retry expired leases, re-send queued jobs the broker lacks."""
         settings = self.settings
         for record in self.store.expired_leases():
-            status = self.store.retry_or_fail(
+            status = self.store.settle_lost(
                 record.id,
                 record.attempt,
+                "LeaseExpired",
                 max_attempts=settings.max_attempts,
-                error_type="LeaseExpired",
                 detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
             )
             log.warning("retried a job with an expired lease", extra={"job_id": record.id})
             if status == JobStatus.QUEUED:
                 self.send(record.id)
-        statement = (
-            select(jobs.c.id, jobs.c.updated_at)
-            .where(jobs.c.status == JobStatus.QUEUED.value)
-            .order_by(jobs.c.created_at, jobs.c.id)
-        )
-        with self.store.engine.connect() as conn:
-            queued = conn.execute(statement).all()
+        queued = self.store.queued_updates()
         if not queued:
             with self._lock:
                 self._sent.clear()
@@ -104,13 +96,13 @@ class Dispatcher:
             return
         now, wall = time.monotonic(), time.time()
         quiet = 2 * settings.reconcile_interval_s
-        for row in queued:
+        for job_id, updated_at in queued:
             with self._lock:
-                last = self._sent.get(row.id)
+                last = self._sent.get(job_id)
             recent = last is not None and now - last < quiet
-            if not recent and wall - row.updated_at >= settings.reconcile_interval_s:
-                log.info("re-sending a queued job", extra={"job_id": row.id})
-                self.send(row.id)
+            if not recent and wall - updated_at >= settings.reconcile_interval_s:
+                log.info("re-sending a queued job", extra={"job_id": job_id})
+                self.send(job_id)
 
     # ---- lifetime ----------------------------------------------------------------
 

@@ -94,11 +94,11 @@ def run_job(app: SlicerCelery, job_id: str) -> str:
             return "duplicate"  # its attempt is alive somewhere: nothing to do
         # delivered again after its worker was lost: that attempt counts, and the
         # attempt counter ends the loop of a job that kills every worker it meets
-        status = store.retry_or_fail(
+        status = store.settle_lost(
             job_id,
             record.attempt,
+            "WorkerLost",
             max_attempts=settings.max_attempts,
-            error_type="WorkerLost",
             detail=f"the worker of attempt {record.attempt} was lost",
         )
         if status != JobStatus.QUEUED:
@@ -222,11 +222,11 @@ def slice_part(app: SlicerCelery, job_id: str, attempt: int, first: int, stop: i
     try:  # a marker per part: finding it means an earlier delivery lost its worker
         os.close(os.open(folder / f"part-{first:06d}.started", os.O_CREAT | os.O_EXCL))
     except FileExistsError:
-        status = store.retry_or_fail(
+        status = store.settle_lost(
             job_id,
             attempt,
+            "WorkerLost",
             max_attempts=settings.max_attempts,
-            error_type="WorkerLost",
             detail=f"a worker slicing layers {first}..{stop - 1} was lost on attempt {attempt}",
         )
         if status == JobStatus.QUEUED:

@@ -13,7 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from service.store.engine import make_engine
 from service.store.record import FIELDS, JobRecord
 from service.store.schema import create_schema
-from service.store.status import JobStatus, sources_of
+from service.store.status import JobStatus, after_lost_attempt, sources_of
 from service.store.tables import jobs, service_meta
 
 # Any fixed number: the PostgreSQL advisory lock that serialises inserts under a queue limit.
@@ -275,6 +275,57 @@ class JobStore:
             layers_done=0,
         )
 
+    def claim_queued(self, job_id: str, lease_owner: str, lease_s: float) -> JobRecord | None:
+        """Start a new attempt of this queued job; None when it is not queued (a duplicate).
+
+        Conditional on the attempt counter read just before, so of two deliveries of the
+        same message (the farm) exactly one claims the job.
+        """
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(jobs.c.status, jobs.c.attempt).where(jobs.c.id == job_id)
+            ).first()
+        if row is None or row.status != JobStatus.QUEUED.value:
+            return None
+        if not self.claim(job_id, row.attempt, lease_owner, lease_s, queued_only=True):
+            return None
+        return self.get(job_id)
+
+    def renew_lease(self, job_id: str, attempt: int, lease_s: float) -> bool:
+        """Extend the lease of this attempt (any part of a split job may); False if stale."""
+        return self._update(
+            job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.attempt == attempt,
+            lease_expires_at=time.time() + lease_s,
+        )
+
+    def add_progress(self, job_id: str, attempt: int, layers: int = 1) -> int | None:
+        """Count ``layers`` more layers done; the new total, or None if the attempt is stale."""
+        statement = (
+            update(jobs)
+            .where(
+                jobs.c.id == job_id,
+                jobs.c.status == JobStatus.RUNNING.value,
+                jobs.c.attempt == attempt,
+            )
+            .values(layers_done=jobs.c.layers_done + layers, updated_at=time.time())
+            .returning(jobs.c.layers_done)
+        )
+        with self._write() as conn:
+            row = conn.execute(statement).first()
+        return None if row is None else int(row[0])
+
+    def queued_updates(self) -> list[tuple[str, float]]:
+        """``(id, updated_at)`` of every queued job, oldest first (for the reconciler)."""
+        statement = (
+            select(jobs.c.id, jobs.c.updated_at)
+            .where(jobs.c.status == JobStatus.QUEUED.value)
+            .order_by(jobs.c.created_at, jobs.c.id)
+        )
+        with self.engine.connect() as conn:
+            return [(row.id, float(row.updated_at)) for row in conn.execute(statement)]
+
     def set_worker_pid(self, job_id: str, attempt: int, pid: int) -> bool:
         """Record the process running this attempt."""
         return self._update(job_id, jobs.c.attempt == attempt, worker_pid=pid)
@@ -304,39 +355,62 @@ class JobStore:
         with self.engine.connect() as conn:
             return [JobRecord.from_row(row) for row in conn.execute(statement)]
 
+    def settle_lost(
+        self, job_id: str, attempt: int, kind: str, *, max_attempts: int, detail: str
+    ) -> JobStatus | None:
+        """Settle an attempt that ended without committing, as ``after_lost_attempt`` decides.
+
+        Returns the new status, or None when the attempt was no longer current. The write
+        is conditional on the attempt and on the cancel flag the decision read, so a
+        cancel asked for meanwhile is decided again, never lost.
+        """
+        for _ in range(5):
+            record = self.get(job_id)
+            if record is None or record.status != JobStatus.RUNNING or record.attempt != attempt:
+                return None
+            asked = record.cancel_requested_at is not None
+            decision = after_lost_attempt(
+                kind,
+                attempt=attempt,
+                max_attempts=max_attempts,
+                cancel_requested=asked,
+                detail=detail,
+            )
+            flag = jobs.c.cancel_requested_at
+            same_flag = flag.is_not(None) if asked else flag.is_(None)
+            values: dict[str, Any] = {}
+            if decision.error_type is not None:
+                values = {
+                    "error_type": decision.error_type,
+                    "error_title": decision.title,
+                    "error_detail": decision.detail,
+                }
+            if decision.status == JobStatus.QUEUED:
+                done = self._update(
+                    job_id,
+                    jobs.c.status == JobStatus.RUNNING.value,
+                    jobs.c.attempt == attempt,
+                    same_flag,
+                    status=JobStatus.QUEUED.value,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    worker_pid=None,
+                    **values,
+                )
+            else:
+                done = self._finish(job_id, attempt, decision.status, same_flag, **values)
+            if done:
+                return decision.status
+        return None
+
     def retry_or_fail(
         self, job_id: str, attempt: int, *, max_attempts: int, error_type: str, detail: str
     ) -> JobStatus | None:
-        """After a lost attempt: queue the job again, or fail it when attempts are used up.
-
-        Returns the new status, or None when the attempt was no longer current.
-        """
-        running = (jobs.c.status == JobStatus.RUNNING.value, jobs.c.attempt == attempt)
-        if self._finish(
-            job_id, attempt, JobStatus.CANCELLED, jobs.c.cancel_requested_at.is_not(None)
-        ):
-            return JobStatus.CANCELLED  # cancel was asked while nobody ran it: no retry
-        if attempt < max_attempts:
-            retried = self._update(
-                job_id,
-                *running,
-                status=JobStatus.QUEUED.value,
-                lease_owner=None,
-                lease_expires_at=None,
-                worker_pid=None,
-                error_type=error_type,
-                error_title="Attempt lost; retrying",
-                error_detail=detail,
-            )
-            return JobStatus.QUEUED if retried else None
-        failed = self.fail(
-            job_id,
-            attempt,
-            error_type=error_type,
-            title="Job process failed",
-            detail=f"{detail}; gave up after {attempt} of {max_attempts} attempts",
+        """After a lost attempt: queue the job again, or fail it when attempts are used up
+        (``settle_lost`` with the loss named ``error_type``)."""
+        return self.settle_lost(
+            job_id, attempt, error_type, max_attempts=max_attempts, detail=detail
         )
-        return JobStatus.FAILED if failed else None
 
     def requeue(self, job_id: str, attempt: int) -> bool:
         """Put a running attempt back in the queue (graceful shutdown)."""

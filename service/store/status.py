@@ -1,7 +1,9 @@
-"""Job statuses and their allowed transitions (a pure function, tested as a table)."""
+"""Job statuses, their allowed transitions and the retry decision (pure functions, tested
+as tables)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import StrEnum
 
 
@@ -50,3 +52,49 @@ def can_transition(source: JobStatus, target: JobStatus) -> bool:
 def sources_of(target: JobStatus) -> tuple[str, ...]:
     """The statuses from which ``target`` can be reached (for conditional updates)."""
     return tuple(sorted(s.value for s in JobStatus if can_transition(s, target)))
+
+
+# ---- the one retry decision -------------------------------------------------------------
+
+CANCELLED_BY_SUPERVISOR = "Cancelled"  # the supervisor stopped the attempt on a cancel
+TIMED_OUT = "Timeout"  # the attempt ran longer than job_timeout_s
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What becomes of a job whose attempt ended without committing."""
+
+    status: JobStatus  # QUEUED (retried), FAILED or CANCELLED
+    error_type: str | None = None
+    title: str | None = None
+    detail: str | None = None
+
+
+def after_lost_attempt(
+    kind: str, *, attempt: int, max_attempts: int, cancel_requested: bool, detail: str
+) -> Decision:
+    """The fate of a job whose attempt ``attempt`` ended without committing.
+
+    ``kind`` says how it ended: ``TIMED_OUT``, ``CANCELLED_BY_SUPERVISOR``, or how it
+    was lost (``ProcessDied``, ``LeaseExpired``, ``WorkerLost``...). The embedded
+    supervisor, the Celery tasks and the reconciler all settle through this function
+    (via ``JobStore.settle_lost``), so which failures are retried, and when a job fails
+    for good, is decided here only:
+
+    - a cancel asked for (by the client or the supervisor) wins: cancelled, no retry;
+    - a timeout fails the job (a slow job would be slow again);
+    - a lost attempt is retried until ``max_attempts`` attempts have started, then the
+      job fails, naming the attempts used.
+    """
+    if cancel_requested or kind == CANCELLED_BY_SUPERVISOR:
+        return Decision(JobStatus.CANCELLED)
+    if kind == TIMED_OUT:
+        return Decision(JobStatus.FAILED, TIMED_OUT, "Job timed out", detail)
+    if attempt < max_attempts:
+        return Decision(JobStatus.QUEUED, kind, "Attempt lost; retrying", detail)
+    return Decision(
+        JobStatus.FAILED,
+        kind,
+        "Job process failed",
+        f"{detail}; gave up after {attempt} of {max_attempts} attempts",
+    )

@@ -18,6 +18,7 @@ from multiprocessing.process import BaseProcess
 from service.files import Layout
 from service.settings import Settings
 from service.store import JobRecord, JobStatus, JobStore
+from service.store.status import CANCELLED_BY_SUPERVISOR, TIMED_OUT
 from service.workers.entry import run_job
 from service.workers.spec import JobSpec
 
@@ -189,24 +190,21 @@ class Supervisor:
         if record.attempt != attempt.attempt:
             return
         if attempt.stopping == "cancel":
-            self.store.cancelled(attempt.job_id, attempt.attempt)
+            kind, detail = CANCELLED_BY_SUPERVISOR, "cancelled"
         elif attempt.stopping == "timeout":
-            self.store.fail(
-                attempt.job_id,
-                attempt.attempt,
-                error_type="Timeout",
-                title="Job timed out",
-                detail=f"the attempt ran longer than job_timeout_s={self.settings.job_timeout_s}",
-            )
+            kind = TIMED_OUT
+            detail = f"the attempt ran longer than job_timeout_s={self.settings.job_timeout_s}"
         else:
             reason = f"the job process {describe_exit(attempt.process.exitcode)}"
-            status = self.store.retry_or_fail(
-                attempt.job_id,
-                attempt.attempt,
-                max_attempts=self.settings.max_attempts,
-                error_type="ProcessDied",
-                detail=f"{reason} on attempt {attempt.attempt}",
-            )
+            kind, detail = "ProcessDied", f"{reason} on attempt {attempt.attempt}"
+        status = self.store.settle_lost(
+            attempt.job_id,
+            attempt.attempt,
+            kind,
+            max_attempts=self.settings.max_attempts,
+            detail=detail,
+        )
+        if kind == "ProcessDied":
             log.warning(
                 "job process died",
                 extra={"job_id": attempt.job_id, "attempt": attempt.attempt, "then": status},
@@ -238,11 +236,11 @@ class Supervisor:
         for record in self.store.expired_leases():
             if record.id in self._attempts:
                 continue  # ours: the heartbeat just lagged
-            status = self.store.retry_or_fail(
+            status = self.store.settle_lost(
                 record.id,
                 record.attempt,
+                "LeaseExpired",
                 max_attempts=self.settings.max_attempts,
-                error_type="LeaseExpired",
                 detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
             )
             log.warning("recovered a job with an expired lease", extra={"job_id": record.id})

@@ -474,17 +474,17 @@ def _wait_finished(store: JobStore, job_id: str, timeout: float) -> JobStatus:
     raise AssertionError(f"job stuck: {record}")
 
 
-@pytest.mark.parametrize("failing", ["retry_or_fail", "cancelled"])
+@pytest.mark.parametrize("case", ["died", "cancelled"])
 def test_a_failed_settle_write_is_retried_and_the_job_is_never_stuck_running(
     world: tuple[Settings, JobStore, Layout, Path],
     monkeypatch: pytest.MonkeyPatch,
-    failing: str,
+    case: str,
 ) -> None:
     settings, store, layout, cloud = world
     # slow:5 sleeps in the job process after a layer: the cancel is the supervisor's own
-    hook = "die-once" if failing == "retry_or_fail" else "slow:5"
+    hook = "die-once" if case == "died" else "slow:5"
     job_id = _enqueue(store, layout, cloud, hook=hook)
-    real = getattr(JobStore, failing)
+    real = JobStore.settle_lost
     failures = {"left": 2}
 
     def flaky(self: JobStore, *args: Any, **kwargs: Any) -> Any:
@@ -493,11 +493,11 @@ def test_a_failed_settle_write_is_retried_and_the_job_is_never_stuck_running(
             raise OperationalError("UPDATE", {}, Exception("database or disk is full"))
         return real(self, *args, **kwargs)
 
-    monkeypatch.setattr(JobStore, failing, flaky)
+    monkeypatch.setattr(JobStore, "settle_lost", flaky)
     supervisor = Supervisor(settings, store, layout)
     supervisor.start()
     try:
-        if failing == "cancelled":  # DELETE of a running job whose settle write fails
+        if case == "cancelled":  # DELETE of a running job whose settle write fails
             deadline = time.monotonic() + 20
             while (record := store.get(job_id)) is None or record.layers_done < 1:
                 assert time.monotonic() < deadline
@@ -507,9 +507,9 @@ def test_a_failed_settle_write_is_retried_and_the_job_is_never_stuck_running(
     finally:
         supervisor.stop()
     assert failures["left"] == 0  # the writes did fail
-    expected = JobStatus.SUCCEEDED if failing == "retry_or_fail" else JobStatus.CANCELLED
+    expected = JobStatus.SUCCEEDED if case == "died" else JobStatus.CANCELLED
     assert status == expected
-    if failing == "retry_or_fail":
+    if case == "died":
         record = store.get(job_id)
         assert record is not None and record.attempt == 2
 

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from service.store.status import JobStatus, can_transition, sources_of
+from service.store.status import (
+    CANCELLED_BY_SUPERVISOR,
+    TIMED_OUT,
+    JobStatus,
+    after_lost_attempt,
+    can_transition,
+    sources_of,
+)
 
 Q, R, S, F, C = (
     JobStatus.QUEUED,
@@ -39,3 +46,44 @@ def test_status_is_a_string() -> None:
     assert JobStatus("running") is R
     assert R == "running"
     assert f"{R}" == "running"
+
+
+# ---- the one retry decision (service.store.status.after_lost_attempt) -------------------
+
+RETRY_TABLE = [
+    # kind, attempt, max_attempts, cancel asked -> status, error_type, title
+    ("ProcessDied", 1, 3, False, JobStatus.QUEUED, "ProcessDied", "Attempt lost; retrying"),
+    ("ProcessDied", 2, 3, False, JobStatus.QUEUED, "ProcessDied", "Attempt lost; retrying"),
+    ("ProcessDied", 3, 3, False, JobStatus.FAILED, "ProcessDied", "Job process failed"),
+    ("ProcessDied", 4, 3, False, JobStatus.FAILED, "ProcessDied", "Job process failed"),
+    ("LeaseExpired", 1, 1, False, JobStatus.FAILED, "LeaseExpired", "Job process failed"),
+    ("LeaseExpired", 1, 2, False, JobStatus.QUEUED, "LeaseExpired", "Attempt lost; retrying"),
+    ("WorkerLost", 2, 3, False, JobStatus.QUEUED, "WorkerLost", "Attempt lost; retrying"),
+    ("ProcessDied", 1, 3, True, JobStatus.CANCELLED, None, None),
+    ("WorkerLost", 3, 3, True, JobStatus.CANCELLED, None, None),
+    (TIMED_OUT, 1, 3, False, JobStatus.FAILED, "Timeout", "Job timed out"),
+    (TIMED_OUT, 1, 3, True, JobStatus.CANCELLED, None, None),
+    (CANCELLED_BY_SUPERVISOR, 1, 3, False, JobStatus.CANCELLED, None, None),
+    (CANCELLED_BY_SUPERVISOR, 3, 3, True, JobStatus.CANCELLED, None, None),
+]
+
+
+@pytest.mark.parametrize(
+    ("kind", "attempt", "max_attempts", "asked", "status", "error_type", "title"), RETRY_TABLE
+)
+def test_retry_decision_table(
+    kind: str,
+    attempt: int,
+    max_attempts: int,
+    asked: bool,
+    status: JobStatus,
+    error_type: str | None,
+    title: str | None,
+) -> None:
+    decision = after_lost_attempt(
+        kind, attempt=attempt, max_attempts=max_attempts, cancel_requested=asked, detail="why"
+    )
+    assert (decision.status, decision.error_type, decision.title) == (status, error_type, title)
+    assert can_transition(JobStatus.RUNNING, decision.status)
+    if status == JobStatus.FAILED and kind != TIMED_OUT:
+        assert decision.detail == f"why; gave up after {attempt} of {max_attempts} attempts"
