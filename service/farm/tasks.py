@@ -58,13 +58,21 @@ class AttemptSupervisor(Supervisor):
 
     def run(self, record: JobRecord) -> None:
         """Start the job process for ``record`` and supervise it until it has ended."""
-        self._launch(record)
-        while self.active:
-            try:
-                self.tick()
-            except Exception:  # the store may be briefly unavailable: keep supervising
-                log.exception("supervisor tick failed", extra={"job_id": record.id})
-            time.sleep(self.settings.poll_interval_s)
+        self._hold(record.id)
+        stop = threading.Event()
+        renewer = self._start_renewer(stop)  # renews while the job process starts, too
+        try:
+            self._launch(record)
+            while self.active:
+                try:
+                    self.tick()
+                except Exception:  # the store may be briefly unavailable: keep supervising
+                    log.exception("supervisor tick failed", extra={"job_id": record.id})
+                time.sleep(self.settings.poll_interval_s)
+        finally:
+            stop.set()
+            renewer.join(5)
+            self._release(record.id)
 
 
 def send_job(app: SlicerCelery, job_id: str) -> bool:
@@ -90,7 +98,7 @@ def run_job(app: SlicerCelery, job_id: str) -> str:
     if record is None or record.status.finished:
         return "finished"
     if record.status == JobStatus.RUNNING:
-        if (record.lease_expires_at or 0.0) > time.time():
+        if store.lease_alive(job_id):  # judged by the store's clock, not this host's
             return "duplicate"  # its attempt is alive somewhere: nothing to do
         # delivered again after its worker was lost: that attempt counts, and the
         # attempt counter ends the loop of a job that kills every worker it meets

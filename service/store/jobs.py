@@ -7,7 +7,17 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy import Connection, func, insert, literal, select, text, update
+from sqlalchemy import (
+    ColumnElement,
+    Connection,
+    extract,
+    func,
+    insert,
+    literal,
+    select,
+    text,
+    update,
+)
 from sqlalchemy.exc import IntegrityError
 
 from service.store.engine import make_engine
@@ -40,6 +50,27 @@ class JobStore:
     def close(self) -> None:
         """Release the connections."""
         self.engine.dispose()
+
+    def db_now(self) -> ColumnElement[float]:
+        """The database server's clock in UNIX seconds, as an SQL expression.
+
+        Leases are written and judged by this one clock, never by the wall clocks of the
+        hosts of a farm (a skewed worker host would otherwise have its healthy jobs
+        retried, or keep dead ones).
+        """
+        if self.engine.dialect.name == "postgresql":
+            return extract("epoch", func.clock_timestamp())
+        return (func.julianday("now") - 2440587.5) * 86400.0
+
+    def lease_alive(self, job_id: str) -> bool:
+        """Whether the job runs under a lease that has not expired (by the store's clock)."""
+        statement = select(jobs.c.id).where(
+            jobs.c.id == job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.lease_expires_at >= self.db_now(),
+        )
+        with self.engine.connect() as conn:
+            return conn.execute(statement).first() is not None
 
     @contextmanager
     def _write(self) -> Iterator[Connection]:
@@ -268,7 +299,7 @@ class JobStore:
             status=JobStatus.RUNNING.value,
             attempt=attempt + 1,
             lease_owner=lease_owner,
-            lease_expires_at=now + lease_s,
+            lease_expires_at=self.db_now() + lease_s,
             attempt_started_at=now,
             started_at=func.coalesce(jobs.c.started_at, now),
             worker_pid=None,
@@ -297,7 +328,7 @@ class JobStore:
             job_id,
             jobs.c.status == JobStatus.RUNNING.value,
             jobs.c.attempt == attempt,
-            lease_expires_at=time.time() + lease_s,
+            lease_expires_at=self.db_now() + lease_s,
         )
 
     def add_progress(self, job_id: str, attempt: int, layers: int = 1) -> int | None:
@@ -339,18 +370,18 @@ class JobStore:
         """
         if job_ids is not None and not job_ids:
             return 0
-        now = time.time()
         conditions = [jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner]
         if job_ids is not None:
             conditions.append(jobs.c.id.in_(job_ids))
         with self._write() as conn:
-            statement = update(jobs).where(*conditions).values(lease_expires_at=now + lease_s)
+            expires = self.db_now() + lease_s
+            statement = update(jobs).where(*conditions).values(lease_expires_at=expires)
             return int(conn.execute(statement).rowcount)
 
     def expired_leases(self) -> list[JobRecord]:
         """Running jobs whose lease ran out (their supervisor is gone)."""
         statement = select(jobs).where(
-            jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_expires_at < time.time()
+            jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_expires_at < self.db_now()
         )
         with self.engine.connect() as conn:
             return [JobRecord.from_row(row) for row in conn.execute(statement)]

@@ -83,6 +83,10 @@ class Supervisor:
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
         self._context = process_context()
         self._attempts: dict[str, _Attempt] = {}
+        # jobs whose lease this supervisor holds: claimed (maybe still starting) or running
+        self._leased: set[str] = set()
+        self._lease_lock = threading.Lock()
+        self._renewer: threading.Thread | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_heartbeat = 0.0
@@ -91,9 +95,45 @@ class Supervisor:
     # ---- lifetime ----------------------------------------------------------------
 
     def start(self) -> None:
-        """Run the loop in a background thread."""
+        """Run the loop in a background thread, and the lease renewals in another."""
+        self._renewer = self._start_renewer(self._stop)
         self._thread = threading.Thread(target=self._loop, name="slicer-supervisor", daemon=True)
         self._thread.start()
+
+    # ---- leases ------------------------------------------------------------------
+    #
+    # Leases are renewed from a thread of their own, not from the loop: the loop can
+    # block for seconds (starting a job process on a busy machine, a slow store) and a
+    # lease lost that way would retry a live attempt. The thread only renews the jobs
+    # this supervisor holds, so a job it lost track of lets its lease expire.
+
+    def _hold(self, job_id: str) -> None:
+        with self._lease_lock:
+            self._leased.add(job_id)
+
+    def _release(self, job_id: str) -> None:
+        with self._lease_lock:
+            self._leased.discard(job_id)
+
+    def renew_leases(self) -> int:
+        """Renew the lease of every job this supervisor holds; the number renewed."""
+        with self._lease_lock:
+            held = sorted(self._leased)
+        return self.store.heartbeat(self.owner, self.settings.lease_s, job_ids=held)
+
+    def _start_renewer(self, stop: threading.Event) -> threading.Thread:
+        period = min(self.settings.lease_s / 3, 1.0)
+
+        def renew() -> None:
+            while not stop.wait(period):
+                try:
+                    self.renew_leases()
+                except Exception:
+                    log.exception("could not renew the leases")
+
+        thread = threading.Thread(target=renew, name="slicer-leases", daemon=True)
+        thread.start()
+        return thread
 
     def stop(self, *, timeout: float = 5.0) -> None:
         """Stop the loop, end running job processes and queue their jobs again."""
@@ -108,7 +148,10 @@ class Supervisor:
                 attempt.process.kill()
                 attempt.process.join(timeout)
             self.store.requeue(attempt.job_id, attempt.attempt)
+            self._release(attempt.job_id)
         self._attempts.clear()
+        if self._renewer is not None:
+            self._renewer.join(timeout)
 
     def alive(self) -> bool:
         """Whether the loop is running and has ticked recently."""
@@ -149,9 +192,7 @@ class Supervisor:
         now = time.monotonic()
         if now - self._last_heartbeat >= min(self.settings.lease_s / 3, 1.0):
             self._last_heartbeat = now
-            # only the attempts held here: a job whose attempt was lost to this
-            # supervisor must let its lease expire, so that it is recovered
-            self.store.heartbeat(self.owner, self.settings.lease_s, job_ids=list(self._attempts))
+            self.renew_leases()  # (also without the renewal thread: run_burst)
             self._recover_expired()
         self._fill()
 
@@ -175,6 +216,7 @@ class Supervisor:
                 )
                 continue
             del self._attempts[job_id]
+            self._release(job_id)
             try:
                 record = self.store.get(job_id)
                 if record is not None and record.status.finished and self.on_finished:
@@ -234,8 +276,8 @@ class Supervisor:
 
     def _recover_expired(self) -> None:
         for record in self.store.expired_leases():
-            if record.id in self._attempts:
-                continue  # ours: the heartbeat just lagged
+            if record.id in self._leased:
+                continue  # ours: the renewal just lagged
             status = self.store.settle_lost(
                 record.id,
                 record.attempt,
@@ -254,6 +296,7 @@ class Supervisor:
             record = self.store.claim_next(self.owner, self.settings.lease_s)
             if record is None:
                 return
+            self._hold(record.id)
             self._launch(record)
 
     def _launch(self, record: JobRecord) -> None:
@@ -284,6 +327,7 @@ class Supervisor:
                 title="Could not start the job process",
                 detail=str(error),
             )
+            self._release(record.id)
             return
         assert process.pid is not None
         self.store.set_worker_pid(record.id, record.attempt, process.pid)

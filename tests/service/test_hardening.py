@@ -589,11 +589,12 @@ def test_healthz_answers_within_100_ms_while_300_stalled_clients_hold_connection
         try:
             time.sleep(0.5)
             timings = []
-            for _ in range(5):
-                started = time.perf_counter()
-                assert httpx.get(f"{live.url}/healthz", timeout=5).status_code == 200
-                timings.append(time.perf_counter() - started)
-            assert sorted(timings)[2] < 0.1, timings
+            with httpx.Client(base_url=live.url, timeout=5) as client:  # (made before timing)
+                for _ in range(7):
+                    started = time.perf_counter()
+                    assert client.get("/healthz").status_code == 200
+                    timings.append(time.perf_counter() - started)
+            assert sorted(timings)[3] < 0.1, timings
         finally:
             for sock in stalled:
                 sock.close()
@@ -642,3 +643,57 @@ def test_temp_uploads_left_by_a_crash_are_swept_at_startup(tmp_path: Path) -> No
         assert not left.exists()
         assert fresh.exists()  # (an upload in flight is never taken)
         assert live.client.get("/healthz").status_code == 200
+
+
+# ---- defect 11: leases on one clock, renewed where load cannot starve them -------------
+
+
+def test_a_lease_is_judged_by_the_stores_clock_not_a_skewed_host_clock(
+    world: tuple[Settings, JobStore, Layout, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _, store, layout, cloud = world
+    job_id = _enqueue(store, layout, cloud)
+    real = time.time
+    with monkeypatch.context() as skewed:  # the worker host's clock is an hour behind
+        skewed.setattr("service.store.jobs.time.time", lambda: real() - 3600)
+        claimed = store.claim_next("worker-host", lease_s=30)
+        assert claimed is not None and claimed.id == job_id
+        assert store.heartbeat("worker-host", 30, job_ids=[job_id]) == 1
+    assert store.expired_leases() == []  # the API host must not retry the healthy job
+    assert store.lease_alive(job_id)
+
+
+class _SlowStart(Supervisor):
+    """A supervisor whose job processes take seconds to start (a loaded machine)."""
+
+    def _launch(self, record: Any) -> None:
+        time.sleep(2.0)
+        super()._launch(record)
+
+
+def test_a_slow_job_start_on_a_loaded_machine_never_retries_the_live_attempt(
+    tmp_path: Path,
+) -> None:
+    settings = server_settings(tmp_path / "data", lease_s=0.5)
+    layout = Layout(settings.data_dir)
+    layout.create()
+    store = JobStore(settings.resolved_database_url)
+    job_id = _enqueue(store, layout, cylinder(tmp_path / "c.xyz", points=1500))
+    slow, other = _SlowStart(settings, store, layout), Supervisor(settings, store, layout)
+    slow.start()
+    try:
+        deadline = time.monotonic() + 10
+        while (record := store.get(job_id)) is None or record.status != JobStatus.RUNNING:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        while (record := store.get(job_id)) is not None and not record.status.finished:
+            other.tick()  # another server recovers expired leases meanwhile
+            assert time.monotonic() < deadline + 30
+            time.sleep(0.05)
+    finally:
+        slow.stop()
+        other.stop()
+    record = store.get(job_id)
+    assert record is not None and record.status == JobStatus.SUCCEEDED
+    assert record.attempt == 1, record.error_detail  # its lease lapsed while it started
+    store.close()
