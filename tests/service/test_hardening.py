@@ -697,3 +697,37 @@ def test_a_slow_job_start_on_a_loaded_machine_never_retries_the_live_attempt(
     assert record is not None and record.status == JobStatus.SUCCEEDED
     assert record.attempt == 1, record.error_detail  # its lease lapsed while it started
     store.close()
+
+
+# ---- disk full end to end (issue 11, target): nothing stuck once space is back ---------
+
+
+def test_full_disk_while_jobs_run_leaves_nothing_stuck_once_space_is_back(
+    tmp_path: Path,
+) -> None:
+    with small_disk(tmp_path / "disk", "6m") as disk:
+        cloud = cylinder(tmp_path / "c.xyz", points=3000)
+        with live_server(server_settings(disk / "data", workers=2)) as live:
+            jobs = [
+                live.submit(cloud, '{"layers": 40}', hook="slow:0.05").json()["id"]
+                for _ in range(3)
+            ]
+            live.wait(jobs[0], lambda job: job["status"] == "running")
+            filler = disk / "filler"
+            with open(filler, "wb") as handle:  # fill the disk to the last block
+                chunk = b"\0" * 65536
+                try:
+                    while True:
+                        handle.write(chunk)
+                        handle.flush()
+                except OSError:
+                    pass
+            time.sleep(4)  # the jobs run into the full disk (results, progress, commits)
+            assert_problem(live.submit(cloud), 507)
+            filler.unlink()
+            deadline = time.monotonic() + 60
+            for job_id in jobs:
+                done = live.wait(job_id, timeout=max(1.0, deadline - time.monotonic()))
+                assert done["status"] in ("succeeded", "failed"), done
+            outcomes = [live.wait(job_id) for job_id in jobs]
+            assert [job["status"] for job in outcomes].count("succeeded") >= 1
