@@ -131,12 +131,16 @@ class _Receiver:
         self.upload.sha256 = self.hasher.hexdigest()
 
     def abort(self) -> None:
-        """Close and delete a partial file."""
-        if self.handle is not None:
-            self.handle.close()
-            self.handle = None
-        if self.upload.path is not None:
-            self.upload.path.unlink(missing_ok=True)
+        """Close and delete a partial file (also when closing fails: a full disk)."""
+        try:
+            if self.handle is not None:
+                handle, self.handle = self.handle, None
+                handle.close()
+        except OSError:
+            pass
+        finally:
+            if self.upload.path is not None:
+                self.upload.path.unlink(missing_ok=True)
 
 
 async def receive_upload(
