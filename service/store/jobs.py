@@ -180,9 +180,11 @@ class JobStore:
         unknown = set(row) - set(FIELDS)
         if unknown:
             raise TypeError(f"unknown job fields: {sorted(unknown)}")
+        # RETURNING: the job as inserted (queued), never as a worker may already have
+        # changed it between the commit and a read
         with self._write() as conn:
             if max_queued is None:
-                conn.execute(insert(jobs).values(**row))
+                statement = insert(jobs).values(**row).returning(*jobs.c)
             else:
                 if conn.dialect.name == "postgresql":
                     conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _QUEUE_LOCK})
@@ -196,12 +198,11 @@ class JobStore:
                 source = select(*(literal(row[n], jobs.c[n].type) for n in names)).where(
                     queued < max_queued
                 )
-                statement = insert(jobs).from_select(names, source).returning(jobs.c.id)
-                if conn.execute(statement).first() is None:  # (rowcount: -1 on psycopg)
-                    raise QueueFull(f"{max_queued} jobs are already queued")
-        record = self.get(row["id"])
-        assert record is not None
-        return record
+                statement = insert(jobs).from_select(names, source).returning(*jobs.c)
+            inserted = conn.execute(statement).first()  # (rowcount: -1 on psycopg)
+            if inserted is None:
+                raise QueueFull(f"{max_queued} jobs are already queued")
+        return JobRecord.from_row(inserted)
 
     def create_idempotent(
         self, *, max_queued: int | None = None, **values: Any
