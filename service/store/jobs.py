@@ -7,14 +7,31 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy import Connection, func, insert, select, update
+from sqlalchemy import (
+    ColumnElement,
+    Connection,
+    extract,
+    func,
+    insert,
+    literal,
+    select,
+    text,
+    update,
+)
 from sqlalchemy.exc import IntegrityError
 
 from service.store.engine import make_engine
 from service.store.record import FIELDS, JobRecord
 from service.store.schema import create_schema
-from service.store.status import JobStatus, sources_of
+from service.store.status import JobStatus, after_lost_attempt, sources_of
 from service.store.tables import jobs, service_meta
+
+# Any fixed number: the PostgreSQL advisory lock that serialises inserts under a queue limit.
+_QUEUE_LOCK = 0x51_1CE6
+
+
+class QueueFull(Exception):
+    """The insert was refused: ``max_queued`` jobs are already queued."""
 
 
 class JobStore:
@@ -33,6 +50,27 @@ class JobStore:
     def close(self) -> None:
         """Release the connections."""
         self.engine.dispose()
+
+    def db_now(self) -> ColumnElement[float]:
+        """The database server's clock in UNIX seconds, as an SQL expression.
+
+        Leases are written and judged by this one clock, never by the wall clocks of the
+        hosts of a farm (a skewed worker host would otherwise have its healthy jobs
+        retried, or keep dead ones).
+        """
+        if self.engine.dialect.name == "postgresql":
+            return extract("epoch", func.clock_timestamp())
+        return (func.julianday("now") - 2440587.5) * 86400.0
+
+    def lease_alive(self, job_id: str) -> bool:
+        """Whether the job runs under a lease that has not expired (by the store's clock)."""
+        statement = select(jobs.c.id).where(
+            jobs.c.id == job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.lease_expires_at >= self.db_now(),
+        )
+        with self.engine.connect() as conn:
+            return conn.execute(statement).first() is not None
 
     @contextmanager
     def _write(self) -> Iterator[Connection]:
@@ -119,8 +157,15 @@ class JobStore:
 
     # ---- writes from the API -----------------------------------------------------
 
-    def create(self, **values: Any) -> JobRecord:
-        """Insert a queued job; raises ``IntegrityError`` on a reused idempotency key."""
+    def create(self, *, max_queued: int | None = None, **values: Any) -> JobRecord:
+        """Insert a queued job; raises ``IntegrityError`` on a reused idempotency key.
+
+        With ``max_queued``, the count of queued jobs and the insert are one atomic step
+        (``QueueFull`` when the queue already holds that many): of many concurrent
+        submissions at most ``max_queued`` are queued. On SQLite the single
+        ``INSERT ... SELECT`` holds the write lock while it counts; on PostgreSQL a
+        transaction-scoped advisory lock serialises the inserts that count.
+        """
         now = time.time()
         row = {
             "status": JobStatus.QUEUED.value,
@@ -135,17 +180,37 @@ class JobStore:
         unknown = set(row) - set(FIELDS)
         if unknown:
             raise TypeError(f"unknown job fields: {sorted(unknown)}")
+        # RETURNING: the job as inserted (queued), never as a worker may already have
+        # changed it between the commit and a read
         with self._write() as conn:
-            conn.execute(insert(jobs).values(**row))
-        record = self.get(row["id"])
-        assert record is not None
-        return record
+            if max_queued is None:
+                statement = insert(jobs).values(**row).returning(*jobs.c)
+            else:
+                if conn.dialect.name == "postgresql":
+                    conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _QUEUE_LOCK})
+                queued = (
+                    select(func.count())
+                    .select_from(jobs)
+                    .where(jobs.c.status == JobStatus.QUEUED.value)
+                    .scalar_subquery()
+                )
+                names = list(row)
+                source = select(*(literal(row[n], jobs.c[n].type) for n in names)).where(
+                    queued < max_queued
+                )
+                statement = insert(jobs).from_select(names, source).returning(*jobs.c)
+            inserted = conn.execute(statement).first()  # (rowcount: -1 on psycopg)
+            if inserted is None:
+                raise QueueFull(f"{max_queued} jobs are already queued")
+        return JobRecord.from_row(inserted)
 
-    def create_idempotent(self, **values: Any) -> tuple[JobRecord, bool]:
+    def create_idempotent(
+        self, *, max_queued: int | None = None, **values: Any
+    ) -> tuple[JobRecord, bool]:
         """Insert, or return the existing job of the same (owner, key); True when created."""
         try:
-            return self.create(**values), True
-        except IntegrityError:
+            return self.create(max_queued=max_queued, **values), True
+        except (IntegrityError, QueueFull):
             existing = self.find_idempotent(values.get("owner_key", ""), values["idempotency_key"])
             if existing is None:
                 raise
@@ -177,8 +242,11 @@ class JobStore:
             return conn.execute(statement).rowcount == 1
 
     def check_writable(self) -> None:
-        """Raise unless a write to the store commits (for /readyz)."""
+        """Raise unless the jobs table reads and a write to the store commits (/readyz)."""
         with self._write() as conn:
+            conn.execute(
+                select(func.count()).select_from(jobs).where(jobs.c.status == "queued")
+            ).scalar_one()
             value = str(time.time())
             done = conn.execute(
                 update(service_meta).where(service_meta.c.key == "ready").values(value=value)
@@ -232,69 +300,149 @@ class JobStore:
             status=JobStatus.RUNNING.value,
             attempt=attempt + 1,
             lease_owner=lease_owner,
-            lease_expires_at=now + lease_s,
+            lease_expires_at=self.db_now() + lease_s,
             attempt_started_at=now,
             started_at=func.coalesce(jobs.c.started_at, now),
             worker_pid=None,
             layers_done=0,
         )
 
+    def claim_queued(self, job_id: str, lease_owner: str, lease_s: float) -> JobRecord | None:
+        """Start a new attempt of this queued job; None when it is not queued (a duplicate).
+
+        Conditional on the attempt counter read just before, so of two deliveries of the
+        same message (the farm) exactly one claims the job.
+        """
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(jobs.c.status, jobs.c.attempt).where(jobs.c.id == job_id)
+            ).first()
+        if row is None or row.status != JobStatus.QUEUED.value:
+            return None
+        if not self.claim(job_id, row.attempt, lease_owner, lease_s, queued_only=True):
+            return None
+        return self.get(job_id)
+
+    def renew_lease(self, job_id: str, attempt: int, lease_s: float) -> bool:
+        """Extend the lease of this attempt (any part of a split job may); False if stale."""
+        return self._update(
+            job_id,
+            jobs.c.status == JobStatus.RUNNING.value,
+            jobs.c.attempt == attempt,
+            lease_expires_at=self.db_now() + lease_s,
+        )
+
+    def add_progress(self, job_id: str, attempt: int, layers: int = 1) -> int | None:
+        """Count ``layers`` more layers done; the new total, or None if the attempt is stale."""
+        statement = (
+            update(jobs)
+            .where(
+                jobs.c.id == job_id,
+                jobs.c.status == JobStatus.RUNNING.value,
+                jobs.c.attempt == attempt,
+            )
+            .values(layers_done=jobs.c.layers_done + layers, updated_at=time.time())
+            .returning(jobs.c.layers_done)
+        )
+        with self._write() as conn:
+            row = conn.execute(statement).first()
+        return None if row is None else int(row[0])
+
+    def queued_updates(self) -> list[tuple[str, float]]:
+        """``(id, updated_at)`` of every queued job, oldest first (for the reconciler)."""
+        statement = (
+            select(jobs.c.id, jobs.c.updated_at)
+            .where(jobs.c.status == JobStatus.QUEUED.value)
+            .order_by(jobs.c.created_at, jobs.c.id)
+        )
+        with self.engine.connect() as conn:
+            return [(row.id, float(row.updated_at)) for row in conn.execute(statement)]
+
     def set_worker_pid(self, job_id: str, attempt: int, pid: int) -> bool:
         """Record the process running this attempt."""
         return self._update(job_id, jobs.c.attempt == attempt, worker_pid=pid)
 
-    def heartbeat(self, lease_owner: str, lease_s: float) -> int:
-        """Extend the lease of every running job of this owner; the number renewed."""
-        now = time.time()
+    def heartbeat(
+        self, lease_owner: str, lease_s: float, *, job_ids: list[str] | None = None
+    ) -> int:
+        """Extend the lease of running jobs of this owner (only ``job_ids``, if given).
+
+        Returns the number renewed.
+        """
+        if job_ids is not None and not job_ids:
+            return 0
+        conditions = [jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner]
+        if job_ids is not None:
+            conditions.append(jobs.c.id.in_(job_ids))
         with self._write() as conn:
-            statement = (
-                update(jobs)
-                .where(jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_owner == lease_owner)
-                .values(lease_expires_at=now + lease_s)
-            )
+            expires = self.db_now() + lease_s
+            statement = update(jobs).where(*conditions).values(lease_expires_at=expires)
             return int(conn.execute(statement).rowcount)
 
     def expired_leases(self) -> list[JobRecord]:
         """Running jobs whose lease ran out (their supervisor is gone)."""
         statement = select(jobs).where(
-            jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_expires_at < time.time()
+            jobs.c.status == JobStatus.RUNNING.value, jobs.c.lease_expires_at < self.db_now()
         )
         with self.engine.connect() as conn:
             return [JobRecord.from_row(row) for row in conn.execute(statement)]
 
+    def settle_lost(
+        self, job_id: str, attempt: int, kind: str, *, max_attempts: int, detail: str
+    ) -> JobStatus | None:
+        """Settle an attempt that ended without committing, as ``after_lost_attempt`` decides.
+
+        Returns the new status, or None when the attempt was no longer current. The write
+        is conditional on the attempt and on the cancel flag the decision read, so a
+        cancel asked for meanwhile is decided again, never lost.
+        """
+        for _ in range(5):
+            record = self.get(job_id)
+            if record is None or record.status != JobStatus.RUNNING or record.attempt != attempt:
+                return None
+            asked = record.cancel_requested_at is not None
+            decision = after_lost_attempt(
+                kind,
+                attempt=attempt,
+                max_attempts=max_attempts,
+                cancel_requested=asked,
+                detail=detail,
+            )
+            flag = jobs.c.cancel_requested_at
+            same_flag = flag.is_not(None) if asked else flag.is_(None)
+            values: dict[str, Any] = {}
+            if decision.error_type is not None:
+                values = {
+                    "error_type": decision.error_type,
+                    "error_title": decision.title,
+                    "error_detail": decision.detail,
+                }
+            if decision.status == JobStatus.QUEUED:
+                done = self._update(
+                    job_id,
+                    jobs.c.status == JobStatus.RUNNING.value,
+                    jobs.c.attempt == attempt,
+                    same_flag,
+                    status=JobStatus.QUEUED.value,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    worker_pid=None,
+                    **values,
+                )
+            else:
+                done = self._finish(job_id, attempt, decision.status, same_flag, **values)
+            if done:
+                return decision.status
+        return None
+
     def retry_or_fail(
         self, job_id: str, attempt: int, *, max_attempts: int, error_type: str, detail: str
     ) -> JobStatus | None:
-        """After a lost attempt: queue the job again, or fail it when attempts are used up.
-
-        Returns the new status, or None when the attempt was no longer current.
-        """
-        running = (jobs.c.status == JobStatus.RUNNING.value, jobs.c.attempt == attempt)
-        if self._finish(
-            job_id, attempt, JobStatus.CANCELLED, jobs.c.cancel_requested_at.is_not(None)
-        ):
-            return JobStatus.CANCELLED  # cancel was asked while nobody ran it: no retry
-        if attempt < max_attempts:
-            retried = self._update(
-                job_id,
-                *running,
-                status=JobStatus.QUEUED.value,
-                lease_owner=None,
-                lease_expires_at=None,
-                worker_pid=None,
-                error_type=error_type,
-                error_title="Attempt lost; retrying",
-                error_detail=detail,
-            )
-            return JobStatus.QUEUED if retried else None
-        failed = self.fail(
-            job_id,
-            attempt,
-            error_type=error_type,
-            title="Job process failed",
-            detail=f"{detail}; gave up after {attempt} of {max_attempts} attempts",
+        """After a lost attempt: queue the job again, or fail it when attempts are used up
+        (``settle_lost`` with the loss named ``error_type``)."""
+        return self.settle_lost(
+            job_id, attempt, error_type, max_attempts=max_attempts, detail=detail
         )
-        return JobStatus.FAILED if failed else None
 
     def requeue(self, job_id: str, attempt: int) -> bool:
         """Put a running attempt back in the queue (graceful shutdown)."""

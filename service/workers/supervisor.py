@@ -18,6 +18,7 @@ from multiprocessing.process import BaseProcess
 from service.files import Layout
 from service.settings import Settings
 from service.store import JobRecord, JobStatus, JobStore
+from service.store.status import CANCELLED_BY_SUPERVISOR, TIMED_OUT
 from service.workers.entry import run_job
 from service.workers.spec import JobSpec
 
@@ -82,6 +83,10 @@ class Supervisor:
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
         self._context = process_context()
         self._attempts: dict[str, _Attempt] = {}
+        # jobs whose lease this supervisor holds: claimed (maybe still starting) or running
+        self._leased: set[str] = set()
+        self._lease_lock = threading.Lock()
+        self._renewer: threading.Thread | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_heartbeat = 0.0
@@ -90,9 +95,45 @@ class Supervisor:
     # ---- lifetime ----------------------------------------------------------------
 
     def start(self) -> None:
-        """Run the loop in a background thread."""
+        """Run the loop in a background thread, and the lease renewals in another."""
+        self._renewer = self._start_renewer(self._stop)
         self._thread = threading.Thread(target=self._loop, name="slicer-supervisor", daemon=True)
         self._thread.start()
+
+    # ---- leases ------------------------------------------------------------------
+    #
+    # Leases are renewed from a thread of their own, not from the loop: the loop can
+    # block for seconds (starting a job process on a busy machine, a slow store) and a
+    # lease lost that way would retry a live attempt. The thread only renews the jobs
+    # this supervisor holds, so a job it lost track of lets its lease expire.
+
+    def _hold(self, job_id: str) -> None:
+        with self._lease_lock:
+            self._leased.add(job_id)
+
+    def _release(self, job_id: str) -> None:
+        with self._lease_lock:
+            self._leased.discard(job_id)
+
+    def renew_leases(self) -> int:
+        """Renew the lease of every job this supervisor holds; the number renewed."""
+        with self._lease_lock:
+            held = sorted(self._leased)
+        return self.store.heartbeat(self.owner, self.settings.lease_s, job_ids=held)
+
+    def _start_renewer(self, stop: threading.Event) -> threading.Thread:
+        period = min(self.settings.lease_s / 3, 1.0)
+
+        def renew() -> None:
+            while not stop.wait(period):
+                try:
+                    self.renew_leases()
+                except Exception:
+                    log.exception("could not renew the leases")
+
+        thread = threading.Thread(target=renew, name="slicer-leases", daemon=True)
+        thread.start()
+        return thread
 
     def stop(self, *, timeout: float = 5.0) -> None:
         """Stop the loop, end running job processes and queue their jobs again."""
@@ -107,7 +148,10 @@ class Supervisor:
                 attempt.process.kill()
                 attempt.process.join(timeout)
             self.store.requeue(attempt.job_id, attempt.attempt)
+            self._release(attempt.job_id)
         self._attempts.clear()
+        if self._renewer is not None:
+            self._renewer.join(timeout)
 
     def alive(self) -> bool:
         """Whether the loop is running and has ticked recently."""
@@ -148,20 +192,37 @@ class Supervisor:
         now = time.monotonic()
         if now - self._last_heartbeat >= min(self.settings.lease_s / 3, 1.0):
             self._last_heartbeat = now
-            self.store.heartbeat(self.owner, self.settings.lease_s)
+            self.renew_leases()  # (also without the renewal thread: run_burst)
             self._recover_expired()
         self._fill()
 
     def _reap(self) -> None:
+        """Settle every attempt whose process has ended.
+
+        An attempt is forgotten only once its outcome is recorded: when the store write
+        fails (a full disk, a lost connection) it stays here and is settled again on the
+        next tick, so its job can never be left ``running`` with nobody to settle it.
+        """
         for job_id, attempt in list(self._attempts.items()):
             if attempt.process.is_alive():
                 continue
             attempt.process.join()
+            try:
+                self._settle(attempt)
+            except Exception:
+                log.exception(
+                    "could not settle a finished job process; retrying",
+                    extra={"job_id": job_id, "attempt": attempt.attempt},
+                )
+                continue
             del self._attempts[job_id]
-            self._settle(attempt)
-            record = self.store.get(job_id)
-            if record is not None and record.status.finished and self.on_finished:
-                self.on_finished(record)
+            self._release(job_id)
+            try:
+                record = self.store.get(job_id)
+                if record is not None and record.status.finished and self.on_finished:
+                    self.on_finished(record)
+            except Exception:
+                log.exception("could not report a finished job", extra={"job_id": job_id})
 
     def _settle(self, attempt: _Attempt) -> None:
         """Decide the fate of a job whose process has ended without committing."""
@@ -171,24 +232,21 @@ class Supervisor:
         if record.attempt != attempt.attempt:
             return
         if attempt.stopping == "cancel":
-            self.store.cancelled(attempt.job_id, attempt.attempt)
+            kind, detail = CANCELLED_BY_SUPERVISOR, "cancelled"
         elif attempt.stopping == "timeout":
-            self.store.fail(
-                attempt.job_id,
-                attempt.attempt,
-                error_type="Timeout",
-                title="Job timed out",
-                detail=f"the attempt ran longer than job_timeout_s={self.settings.job_timeout_s}",
-            )
+            kind = TIMED_OUT
+            detail = f"the attempt ran longer than job_timeout_s={self.settings.job_timeout_s}"
         else:
             reason = f"the job process {describe_exit(attempt.process.exitcode)}"
-            status = self.store.retry_or_fail(
-                attempt.job_id,
-                attempt.attempt,
-                max_attempts=self.settings.max_attempts,
-                error_type="ProcessDied",
-                detail=f"{reason} on attempt {attempt.attempt}",
-            )
+            kind, detail = "ProcessDied", f"{reason} on attempt {attempt.attempt}"
+        status = self.store.settle_lost(
+            attempt.job_id,
+            attempt.attempt,
+            kind,
+            max_attempts=self.settings.max_attempts,
+            detail=detail,
+        )
+        if kind == "ProcessDied":
             log.warning(
                 "job process died",
                 extra={"job_id": attempt.job_id, "attempt": attempt.attempt, "then": status},
@@ -218,13 +276,13 @@ class Supervisor:
 
     def _recover_expired(self) -> None:
         for record in self.store.expired_leases():
-            if record.id in self._attempts:
-                continue  # ours: the heartbeat just lagged
-            status = self.store.retry_or_fail(
+            if record.id in self._leased:
+                continue  # ours: the renewal just lagged
+            status = self.store.settle_lost(
                 record.id,
                 record.attempt,
+                "LeaseExpired",
                 max_attempts=self.settings.max_attempts,
-                error_type="LeaseExpired",
                 detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
             )
             log.warning("recovered a job with an expired lease", extra={"job_id": record.id})
@@ -238,6 +296,7 @@ class Supervisor:
             record = self.store.claim_next(self.owner, self.settings.lease_s)
             if record is None:
                 return
+            self._hold(record.id)
             self._launch(record)
 
     def _launch(self, record: JobRecord) -> None:
@@ -268,6 +327,7 @@ class Supervisor:
                 title="Could not start the job process",
                 detail=str(error),
             )
+            self._release(record.id)
             return
         assert process.pid is not None
         self.store.set_worker_pid(record.id, record.attempt, process.pid)
