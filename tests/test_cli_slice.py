@@ -179,24 +179,35 @@ def test_output_equal_to_input_exits_2(capsys: pytest.CaptureFixture[str], cloud
     ("arguments", "message"),
     [
         pytest.param(["--layers", "0"], "layers must be a positive integer", id="zero-layers"),
-        pytest.param(["--layer-thickness", "-1"], "layer_thickness", id="negative-thickness"),
-        pytest.param(["--neighbors", "1"], "neighbors", id="too-few-neighbors"),
-        pytest.param(["--build-direction", "0,0,0"], "build_direction", id="zero-direction"),
+        pytest.param(["--layers=-3"], "layers must be a positive integer", id="negative-layers"),
         pytest.param(["--layers", "20000"], "exceeds the limit", id="too-many-layers"),
+        pytest.param(["--layer-thickness", "0"], "layer_thickness", id="zero-thickness"),
+        pytest.param(["--layer-thickness=-1"], "layer_thickness", id="negative-thickness"),
+        pytest.param(["--layer-thickness", "inf"], "layer_thickness", id="infinite-thickness"),
+        pytest.param(["--column-radius=-0.1"], "column_radius", id="negative-radius"),
+        pytest.param(["--cluster-distance", "nan"], "cluster_distance", id="nan-distance"),
+        pytest.param(["--stop-distance", "0"], "stop_distance", id="zero-stop-distance"),
+        pytest.param(["--neighbors", "1"], "neighbors", id="too-few-neighbors"),
+        pytest.param(["--neighbors", "5000"], "neighbors", id="too-many-neighbors"),
+        pytest.param(["--build-direction", "0,0,0"], "build_direction", id="zero-direction"),
     ],
 )
-def test_bad_parameters_exit_1_with_one_line(
+def test_values_the_parameters_refuse_exit_2_like_argparse(
     capsys: pytest.CaptureFixture[str],
     cloud: Path,
     tmp_path: Path,
     arguments: list[str],
     message: str,
 ) -> None:
-    output = tmp_path / "r.json"
+    # Bad arguments, even when only SliceParameters knows the rule: exit 2, usage, then
+    # one argparse-style error line; the output folder is not even looked at.
+    output = tmp_path / "missing-folder" / "r.json"
     code, err = run_cli(capsys, "slice", str(cloud), "-o", str(output), *arguments)
-    assert code == 1
-    assert err.count("\n") == 1 and err.startswith("slicer: error: ") and message in err
-    assert not output.exists()
+    assert code == 2, err
+    assert err.startswith("usage: slicer slice") and "Traceback" not in err
+    last = err.splitlines()[-1]
+    assert last.startswith("slicer slice: error: ") and message in last, err
+    assert not output.parent.exists()
 
 
 def test_quiet_still_reports_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -231,6 +242,23 @@ def test_unreadable_cloud_keeps_the_previous_result(
     assert code == 1 and err.count("\n") == 1 and "scan.ply" in err
     assert output.read_text() == "previous"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json", "scan.ply"]
+
+
+def test_bad_parameter_through_the_console_entry_point_exits_2(tmp_path: Path) -> None:
+    cloud = tmp_path / "cylinder.npy"
+    np.save(cloud, cylinder())
+    argv = ["slice", str(cloud), "-o", str(tmp_path / "r.json"), "--layers", "0"]
+    completed = subprocess.run(
+        [sys.executable, "-m", "service.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert completed.returncode == 2, completed.stderr
+    assert "Traceback" not in completed.stderr
+    assert completed.stderr.splitlines()[-1].startswith("slicer slice: error: layers must be")
+    assert not (tmp_path / "r.json").exists()
 
 
 def test_bad_input_through_the_console_entry_point(tmp_path: Path) -> None:

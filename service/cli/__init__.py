@@ -1,4 +1,5 @@
-"""The ``slicer`` command: ``info``, ``slice``, ``serve`` and ``worker`` subcommands."""
+"""The ``slicer`` command: ``--version`` and the ``info``, ``slice``, ``serve`` and ``worker``
+subcommands."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from slicer_core.errors import SlicerError
 
@@ -17,12 +19,43 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="slicer", description="Slice 3D point clouds into printing contours."
     )
+    parser.add_argument(
+        "--version", action=_VersionAction, help="print the version of slicer and exit"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     info.add_parser(sub)
     slice_.add_parser(sub)
     serve.add_parser(sub)
     worker.add_parser(sub)
     return parser
+
+
+def package_version() -> str:
+    """The installed version of the ``slicer`` distribution (``unknown`` when not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("slicer")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: like argparse's ``version`` action, but the installed metadata is
+    read only when the option is given (not on every start of the command)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        print(f"{parser.prog} {package_version()}")
+        parser.exit()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from slicer_core.errors import ParameterError
 from slicer_core.io.detect import FORMATS
 from slicer_core.parameters import CONTOURS, DEFAULT_CONTOUR, METHODS, SliceParameters
 
@@ -84,8 +85,11 @@ def run(args: argparse.Namespace) -> int:
 
     Raises
     ------
+    SystemExit
+        Exit code 2 with argparse's usage and one error line on a bad argument, including
+        a value that `SliceParameters` refuses (``--layers 0``, a zero build direction).
     SlicerError
-        Bad parameters or an unreadable cloud (the CLI prints one line, exit 1).
+        An unreadable cloud, or a plan the cloud makes invalid (one line, exit 1).
     OSError
         A file that cannot be read or written (one line, exit 1).
     """
@@ -93,8 +97,8 @@ def run(args: argparse.Namespace) -> int:
     from slicer_core.io import load_point_cloud
     from slicer_core.pipeline import slice_point_cloud
 
-    _check_outputs(args)
     parameters = _parameters(args)
+    _check_outputs(args)
     stderr: TextIO = sys.stderr
 
     started = time.perf_counter()
@@ -224,7 +228,11 @@ def write_atomically(path: Path, text: str) -> None:
 
 
 def _parameters(args: argparse.Namespace) -> SliceParameters:
-    """The slicing parameters asked for; raises ParameterError on an invalid value."""
+    """The slicing parameters asked for.
+
+    `SliceParameters` owns the rules; a value it refuses is a bad argument, reported as
+    argparse reports one (usage, then ``slicer slice: error: ...``, exit code 2).
+    """
     options: dict[str, Any] = {"method": args.method, "contour": args.contour}
     for name in (
         "layers",
@@ -238,7 +246,11 @@ def _parameters(args: argparse.Namespace) -> SliceParameters:
         value = getattr(args, name)
         if value is not None:
             options[name] = value
-    return SliceParameters(**options)
+    try:
+        return SliceParameters(**options)
+    except ParameterError as error:
+        parser: argparse.ArgumentParser = args.slice_parser
+        parser.error(str(error))
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
