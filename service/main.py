@@ -19,6 +19,7 @@ from service.api.deps import get_owner
 from service.api.middleware import RequestContextMiddleware
 from service.api.problems import install_problem_handlers, problem_responses, use_problem_media_type
 from service.api.routes import events, health, jobs, results
+from service.api.routes.docs import install_docs
 from service.files import Layout
 from service.metrics import Metrics
 from service.settings import Settings
@@ -90,6 +91,8 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         version=API_VERSION,
         summary="Slice 3D point clouds into per-layer printing contours, as jobs over HTTP.",
         lifespan=lifespan,
+        docs_url=None,  # install_docs serves them with their assets: no CDN
+        redoc_url=None,
     )
     app.state.settings = settings
     install_problem_handlers(app)
@@ -100,6 +103,7 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
         v1.include_router(module.router)
     app.include_router(v1)
     app.include_router(health.router)
+    install_docs(app)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
