@@ -99,9 +99,11 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
     v1 = APIRouter(
         prefix="/v1", dependencies=[Depends(get_owner)], responses=problem_responses(401)
     )
-    for module in (jobs, events, results):
+    for module in (jobs, results):
         v1.include_router(module.router)
     app.include_router(v1)
+    # the events take a stream token instead of the header: each route checks its caller
+    app.include_router(events.router, prefix="/v1")
     app.include_router(health.router)
     install_docs(app)
     if settings.cors_origins:

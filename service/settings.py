@@ -42,6 +42,9 @@ class Settings(BaseSettings):
     cors_origins: Annotated[tuple[str, ...], NoDecode] = Field(
         (), description="Origins allowed by CORS."
     )
+    stream_token_ttl_s: float = Field(
+        300.0, gt=0, le=300, description="Lifetime of a job's stream token (at most 5 min)."
+    )
     lease_s: float = Field(30.0, gt=0, description="Lease of a running job; renewed by heartbeat.")
     cancel_grace_s: float = Field(1.0, ge=0, description="Wait before terminating a cancelled job.")
     job_nice: int = Field(10, ge=0, le=19, description="Niceness of job processes (API first).")

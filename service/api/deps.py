@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import time
 from multiprocessing.context import ForkServerContext
 from typing import Annotated
 
 import anyio
-from fastapi import Depends, Request
+from fastapi import Depends, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from service.api import stream_tokens
 from service.api.problems import ProblemError
 from service.files import Layout
 from service.metrics import Metrics
@@ -69,11 +71,11 @@ InspectLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inspect_limiter
 _bearer = HTTPBearer(auto_error=False, description="One of the keys in SLICER_API_KEYS.")
 
 
-async def get_owner(
+async def get_api_key(
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> str:
-    """The caller's owner key: ``""`` when auth is off, else a digest of its bearer key.
+    """The caller's bearer key: ``""`` when auth is off.
 
     401 (problem+json) when keys are configured and none, or a wrong one, is given.
     """
@@ -81,13 +83,54 @@ async def get_owner(
         return ""
     given = credentials.credentials if credentials is not None else ""
     if not any(hmac.compare_digest(given.encode(), key.encode()) for key in settings.api_keys):
-        raise ProblemError(
-            401,
-            "send Authorization: Bearer <key> with a valid key",
-            title="Unauthorized",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
-    return hashlib.sha256(given.encode()).hexdigest()
+        raise _unauthorized("send Authorization: Bearer <key> with a valid key")
+    return given
+
+
+ApiKeyDep = Annotated[str, Depends(get_api_key)]
+
+
+def owner_of(key: str) -> str:
+    """The owner key of the jobs submitted with API key ``key`` (``""`` when auth is off)."""
+    return hashlib.sha256(key.encode()).hexdigest() if key else ""
+
+
+async def get_owner(key: ApiKeyDep) -> str:
+    """The caller's owner key: ``""`` when auth is off, else a digest of its bearer key."""
+    return owner_of(key)
 
 
 OwnerDep = Annotated[str, Depends(get_owner)]
+
+
+async def get_stream_owner(
+    job_id: str,
+    settings: SettingsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    token: Annotated[
+        str | None,
+        Query(
+            description="A stream token of this job (``POST /v1/jobs/{id}/stream-token``), "
+            "for clients that cannot send ``Authorization``, such as a browser's EventSource."
+        ),
+    ] = None,
+) -> str:
+    """The owner key of a request for a job's events: from ``Authorization`` when it is
+    sent, else from ``?token=``. 401 for a token that is malformed, altered, expired, or
+    signed for another job or with a key the service no longer accepts."""
+    if not settings.api_keys:
+        return ""
+    if credentials is not None or token is None:
+        return owner_of(await get_api_key(settings, credentials))
+    try:
+        key = stream_tokens.verify(token, job_id, settings.api_keys, now=time.time())
+    except stream_tokens.StreamTokenError as error:
+        raise _unauthorized(str(error)) from None
+    return owner_of(key)
+
+
+StreamOwnerDep = Annotated[str, Depends(get_stream_owner)]
+
+
+def _unauthorized(detail: str) -> ProblemError:
+    return ProblemError(401, detail, title="Unauthorized", headers={"WWW-Authenticate": "Bearer"})

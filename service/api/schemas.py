@@ -129,6 +129,15 @@ class JobsPublic(BaseModel):
     count: int
 
 
+class StreamTokenPublic(BaseModel):
+    """A short-lived token that lets its bearer follow one job's events."""
+
+    token: str = Field(description="Pass as ``?token=`` to the job's events.")
+    expires_at: datetime = Field(description="When the token stops working.")
+    expires_in: int = Field(description="Seconds from now until then.")
+    events_url: str = Field(description="The job's events URL with the token.")
+
+
 class Health(BaseModel):
     """Liveness or readiness."""
 

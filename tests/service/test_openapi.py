@@ -29,6 +29,7 @@ def test_operation_ids_are_stable() -> None:
     )
     assert ids == [
         "createJob",
+        "createStreamToken",
         "deleteJob",
         "getJob",
         "getJobLayerSvg",
@@ -64,7 +65,7 @@ def test_api_conforms_to_its_schema(tmp_path: Path) -> None:
     with live_server(settings_) as live:
         loaded = schemathesis.openapi.from_url(f"{live.url}/openapi.json")
         operations = [result.ok() for result in loaded.get_all_operations()]
-        assert len(operations) == 12
+        assert len(operations) == 13
         for operation in operations:
             _check(operation)
 
