@@ -25,6 +25,7 @@ from service.files import Layout
 from service.settings import Settings
 from service.store import JobRecord, JobStatus, JobStore
 from service.workers.hooks import FaultHooks
+from service.workers.lifecycle import log_finished, log_started
 from service.workers.supervisor import Supervisor
 
 if TYPE_CHECKING:
@@ -171,7 +172,15 @@ def _fail(store: JobStore, record: JobRecord, attempt: int, error: BaseException
     else:
         traceback.print_exc()
         kind, title, detail = "InternalError", "Slicing failed", f"{type(error).__name__}: {error}"
-    store.fail(record.id, attempt, error_type=kind, title=title, detail=detail)
+    if store.fail(record.id, attempt, error_type=kind, title=title, detail=detail):
+        _log_finished(store, record.id)
+
+
+def _log_finished(store: JobStore, job_id: str) -> None:
+    """The lifecycle line of a split job that this task just finished."""
+    record = store.get(job_id)
+    if record is not None:
+        log_finished(record)
 
 
 def start_split(app: SlicerCelery, store: JobStore, layout: Layout, record: JobRecord) -> str:
@@ -186,6 +195,7 @@ def start_split(app: SlicerCelery, store: JobStore, layout: Layout, record: JobR
 
     settings = app.slicer_settings
     attempt = record.attempt
+    log_started(record)
     folder = _split_dir(layout, record.id, attempt)
     with keep_lease(store, record.id, attempt, settings.lease_s):
         try:
@@ -247,7 +257,8 @@ def slice_part(app: SlicerCelery, job_id: str, attempt: int, first: int, stop: i
 
     def progress(index: int) -> None:
         if store.cancel_requested(job_id, attempt):
-            store.cancelled(job_id, attempt)
+            if store.cancelled(job_id, attempt):
+                _log_finished(store, job_id)
             raise _Stop
         if index < stop - 1 and add_progress(store, job_id, attempt) is None:
             raise _Stop
@@ -307,4 +318,5 @@ def _merge(
     if not committed:
         shutil.rmtree(folder, ignore_errors=True)
         return "superseded"
+    _log_finished(store, record.id)
     return "succeeded"

@@ -45,6 +45,8 @@ class JobRecord:
     started_at: float | None
     finished_at: float | None
     updated_at: float
+    request_id: str | None = None
+    """The X-Request-ID of the POST that created the job (None for jobs from before)."""
 
     @property
     def parameter_values(self) -> dict[str, Any]:

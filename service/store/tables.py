@@ -27,6 +27,7 @@ jobs = Table(
     Column("request_fingerprint", String(64), nullable=True),
     Column("parameters", Text, nullable=False),
     Column("test_hook", String(64), nullable=True),
+    Column("request_id", String(128), nullable=True),  # X-Request-ID of the creating POST
     # input: where the upload lives and what the reader found in it
     Column("input_path", String(500), nullable=False),
     Column("input_name", String(255), nullable=False),

@@ -20,6 +20,7 @@ from service.settings import Settings
 from service.store import JobRecord, JobStatus, JobStore
 from service.store.status import CANCELLED_BY_SUPERVISOR, TIMED_OUT
 from service.workers.entry import run_job
+from service.workers.lifecycle import log_finished, log_retried, log_started
 from service.workers.spec import JobSpec
 
 log = logging.getLogger("slicer.supervisor")
@@ -219,8 +220,14 @@ class Supervisor:
             self._release(job_id)
             try:
                 record = self.store.get(job_id)
-                if record is not None and record.status.finished and self.on_finished:
-                    self.on_finished(record)
+                if record is None or record.attempt != attempt.attempt:
+                    continue  # deleted, or a later attempt owns the job and will report it
+                if record.status.finished:
+                    log_finished(record)
+                    if self.on_finished:
+                        self.on_finished(record)
+                elif record.status == JobStatus.QUEUED:
+                    log_retried(record, record.error_type or "lost")
             except Exception:
                 log.exception("could not report a finished job", extra={"job_id": job_id})
 
@@ -286,10 +293,14 @@ class Supervisor:
                 detail=f"the lease of {record.lease_owner} expired on attempt {record.attempt}",
             )
             log.warning("recovered a job with an expired lease", extra={"job_id": record.id})
-            if status == JobStatus.FAILED and self.on_finished:
+            if status == JobStatus.QUEUED:
+                log_retried(record, "LeaseExpired")
+            elif status == JobStatus.FAILED:
                 failed = self.store.get(record.id)
                 if failed is not None:
-                    self.on_finished(failed)
+                    log_finished(failed)
+                    if self.on_finished:
+                        self.on_finished(failed)
 
     def _fill(self) -> None:
         while len(self._attempts) < self.settings.workers and not self._stop.is_set():
@@ -328,8 +339,11 @@ class Supervisor:
                 detail=str(error),
             )
             self._release(record.id)
+            failed = self.store.get(record.id)
+            if failed is not None:
+                log_finished(failed)
             return
         assert process.pid is not None
         self.store.set_worker_pid(record.id, record.attempt, process.pid)
         self._attempts[record.id] = _Attempt(record.id, record.attempt, process)
-        log.info("job started", extra={"job_id": record.id, "attempt": record.attempt})
+        log_started(record)

@@ -11,6 +11,7 @@ import anyio
 from fastapi import APIRouter, Header, Query, Request, Response
 from sqlalchemy.exc import IntegrityError
 
+from service.api.context import request_id
 from service.api.deps import (
     InspectLimiterDep,
     LayoutDep,
@@ -34,6 +35,7 @@ from service.files import fsync_dir, safe_suffix
 from service.settings import Settings
 from service.store import JobRecord, JobStatus, QueueFull
 from service.workers.hooks import FaultHooks
+from service.workers.lifecycle import log_finished
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -159,6 +161,7 @@ async def create_job(
             "input_bytes": upload.size,
             "input_sha256": upload.sha256,
             "layers_total": facts.layers,  # the pipeline's plan; the farm reads it too
+            "request_id": request_id.get(),  # the job's lifecycle logs name this POST
         }
         limit = settings.max_queued
         try:
@@ -262,6 +265,8 @@ def delete_job(
         layout.remove_job(record.id)
         return Response(status_code=204)
     updated = store.request_cancel(record.id) or record
+    if record.status == JobStatus.QUEUED and updated.status == JobStatus.CANCELLED:
+        log_finished(updated, cancel_request_id=request_id.get())  # no runner will see it
     if updated.status == JobStatus.RUNNING:
         response.status_code = 202
     return JobPublic.from_record(updated)

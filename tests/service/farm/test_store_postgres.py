@@ -78,3 +78,41 @@ def test_two_stores_create_the_schema_at_once(postgres_database: str) -> None:
     for thread in threads:
         thread.join(30)
     assert errors == []
+
+
+def test_a_store_from_before_the_request_id_column_gains_it(postgres_database: str) -> None:
+    from sqlalchemy import inspect, text
+
+    first = JobStore(postgres_database)
+    with first.engine.begin() as conn:
+        conn.execute(text("ALTER TABLE jobs DROP COLUMN request_id"))
+    first.close()
+    # several processes upgrading at once: the schema lock lets one add the column
+    stores: list[JobStore] = []
+    threads = [
+        threading.Thread(target=lambda: stores.append(JobStore(postgres_database)))
+        for _ in range(4)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    assert len(stores) == 4
+    try:
+        columns = [c["name"] for c in inspect(stores[0].engine).get_columns("jobs")]
+        assert columns.count("request_id") == 1
+        created = stores[0].create(
+            id="new",
+            parameters="{}",
+            input_path="p",
+            input_name="n",
+            input_format="xyz",
+            input_points=3,
+            input_bytes=9,
+            input_sha256="h",
+            request_id="post-pg",
+        )
+        assert created.request_id == "post-pg"
+    finally:
+        for store in stores:
+            store.close()
