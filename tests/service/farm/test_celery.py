@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import time
@@ -184,3 +185,48 @@ def test_cancel_reaches_a_running_job_and_a_split_one(farm: Farm, cloud: Path) -
         done = [live.wait(job["id"], timeout=5) for job in (whole, parts)]
         assert [job["status"] for job in done] == ["cancelled", "cancelled"], done
         assert time.monotonic() - started < 3.0
+
+
+def test_lifecycle_logs_of_whole_and_split_jobs_name_the_post(
+    tmp_path: Path, farm: Farm, cloud: Path
+) -> None:
+    with worker_process(farm, concurrency=2), live_server(farm.settings()) as live:
+        ids = []
+        for index, text in enumerate(['{"layers": 4}', '{"layers": 12}']):  # 12: split
+            headers = {"X-Request-ID": f"farm-post-{index}"}
+            response = live.client.post(
+                "/v1/jobs",
+                files={"file": (cloud.name, cloud.read_bytes())},
+                data={"parameters": text},
+                headers=headers,
+            )
+            assert response.status_code == 202, response.text
+            ids.append(response.json()["id"])
+        for job_id in ids:
+            assert live.wait(job_id, timeout=60)["status"] == "succeeded"
+        deadline = time.monotonic() + 10
+        while True:  # the worker writes its lines just after the store commits
+            found = worker_job_lines(farm)
+            if all(("job succeeded", i) in {(m, j) for m, j, _ in found} for i in ids):
+                break
+            assert time.monotonic() < deadline, found
+            time.sleep(0.1)
+    for index, job_id in enumerate(ids):
+        mine = [(message, request) for message, j, request in found if j == job_id]
+        assert mine == [
+            ("job started", f"farm-post-{index}"),
+            ("job succeeded", f"farm-post-{index}"),
+        ]
+
+
+def worker_job_lines(farm: Farm) -> list[tuple[str, str, str | None]]:
+    """(message, job id, request id) of the workers' ``slicer.jobs`` JSON lines."""
+    found = []
+    for path in sorted(farm.data_dir.parent.glob("worker-*.log")):
+        for line in path.read_text(errors="replace").splitlines():
+            if not line.startswith("{"):
+                continue
+            entry = json.loads(line)
+            if entry.get("logger") == "slicer.jobs":
+                found.append((entry["message"], entry["job_id"], entry.get("request_id")))
+    return found
