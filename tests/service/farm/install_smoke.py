@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -64,6 +65,18 @@ def _post_job(base: str, cloud: bytes) -> dict[str, object]:
         assert response.status == 202, response.status
         job: dict[str, object] = json.loads(response.read())
         return job
+
+
+def _check_offline_docs(base: str) -> None:
+    """``/docs`` and ``/redoc`` of the installed package load every asset from the service."""
+    for page in ("/docs", "/redoc"):
+        status, body = _get(base + page)
+        assets = re.findall(r'(?:src|href)="(/docs/assets/[^"]+)"', body.decode())
+        if status != 200 or not assets or re.search(r"https?:", body.decode()):
+            raise RuntimeError(f"{page}: HTTP {status}, assets {assets}")
+        for asset in assets:
+            if _get(base + asset)[0] != 200:
+                raise RuntimeError(f"{page}: {asset} does not load")
 
 
 def _stop(process: subprocess.Popen[bytes]) -> None:
@@ -139,10 +152,14 @@ def main(bindir: Path) -> int:
             layers = len(json.loads(body)["layers"])
             if status != 200 or layers != 6:
                 raise RuntimeError(f"result: HTTP {status}, {layers} layers")
+            _check_offline_docs(base)
         except Exception:
             for name in logs:
                 print(f"---- {name}\n{Path(name).read_text(errors='replace')[-3000:]}")
             raise
+    version = subprocess.run([slicer, "--version"], capture_output=True, text=True, check=True)
+    if not version.stdout.startswith("slicer "):
+        raise RuntimeError(f"slicer --version printed {version.stdout!r}")
     print(f"install smoke: 1 job through API + 2 workers + Redis + PostgreSQL: {current['status']}")
     return 0
 
