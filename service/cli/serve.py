@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from service.cli.arguments import load_settings, port
+
 
 def add_parser(sub: Any) -> None:
     """Register the subcommand on the CLI's subparsers."""
@@ -14,7 +16,7 @@ def add_parser(sub: Any) -> None:
         description="Run the HTTP service and its worker pool; settings come from SLICER_*.",
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port to bind (8000)")
+    parser.add_argument("--port", type=port, default=8000, help="port to bind (8000)")
     parser.set_defaults(run=run)
 
 
@@ -24,9 +26,8 @@ def run(args: argparse.Namespace) -> int:
 
     from service.logs import configure_logging
     from service.main import create_app
-    from service.settings import Settings
 
-    settings = Settings()
+    settings = load_settings()
     configure_logging(settings.log_level)
     uvicorn.run(create_app(settings), host=args.host, port=args.port, **uvicorn_options(settings))
     return 0

@@ -7,6 +7,8 @@ import os
 import socket
 from typing import Any
 
+from service.cli.arguments import load_settings, positive_int
+
 
 def add_parser(sub: Any) -> None:
     """Register the subcommand on the CLI's subparsers."""
@@ -19,7 +21,7 @@ def add_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--concurrency",
-        type=int,
+        type=positive_int,
         default=None,
         metavar="N",
         help="jobs (or layer ranges) at a time (default: CPU count)",
@@ -34,11 +36,8 @@ def run(args: argparse.Namespace) -> int:
 
     from service.farm.app import JOBS_QUEUE, PARTS_QUEUE, create_celery, prepare_worker_process
     from service.logs import configure_logging
-    from service.settings import Settings
 
-    if args.concurrency is not None and args.concurrency < 1:
-        raise SystemExit("slicer worker: error: --concurrency must be at least 1")
-    settings = Settings()
+    settings = load_settings()
     configure_logging(settings.log_level)
     app = create_celery(settings)
     worker_process_init.connect(prepare_worker_process, weak=False)
