@@ -17,6 +17,10 @@ _ATTEMPTS = 3  # walks per class, K doubling each time
 _MIN_TURN = np.deg2rad(30.0)  # sharper right hairpins are tried last
 _STRAY_FRACTION = 0.01  # a ring may leave at most this share of its class outside
 _HOLE_BACKTRACKS = 16  # ... plus one per 16 points: then the walk around a hole gives up
+# An outer walk that backs out of more dead ends than this plus one per 8 points is
+# wandering through a filled patch (a flat face lying in the band): it gives up, which
+# bounds its cost (a plate's top face took 134 s for one layer before).
+_OUTER_BACKTRACKS = 32
 
 
 @dataclass(frozen=True)
@@ -89,7 +93,9 @@ def trace_contour(
     k = int(min(neighbors, k_max))
     attempt = TracedRing(points[:0], False, "not traced")
     for _ in range(_ATTEMPTS if attempts is None else max(1, attempts)):
-        path, status = _walk(points, k, max_step, stop_distance)
+        path, status = _walk(
+            points, k, max_step, stop_distance, max_backtracks=_OUTER_BACKTRACKS + m // 8
+        )
         attempt = _judge(points, points[path], status, max_step, min_width)
         if attempt.closed or k >= k_max:
             return attempt

@@ -33,6 +33,9 @@ MERGE_SPACINGS = 0.25
 # surface crosses it (measured on horse.ply at t = 6 s: mean IoU 0.961 -> 0.983, a belly
 # layer of 76 open fragments becomes its two rings).
 VERTICAL_SPACINGS = 1.0
+# A virtual edge longer than its ends' heights over the plane allow (see
+# project_points) plus this many spacings joins a flat patch to another part.
+EDGE_SLACK_SPACINGS = 2.0
 
 
 def slice_point_cloud(
@@ -257,7 +260,11 @@ def _projected_points(
         ``local``).
     """
     projected, has_edge = project_points(
-        band, height, method=params.method, column_radius=params.column_radius
+        band,
+        height,
+        method=params.method,
+        column_radius=params.column_radius,
+        edge_slack=EDGE_SLACK_SPACINGS * params.point_spacing,
     )
     keep = has_edge.copy()
     if params.method == "vertical":  # the baseline: every point projected

@@ -45,9 +45,20 @@ def project_slab(
 
 
 def project_points(
-    points: NDArray[np.float64], height: float, *, method: str, column_radius: float
+    points: NDArray[np.float64],
+    height: float,
+    *,
+    method: str,
+    column_radius: float,
+    edge_slack: float = np.inf,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Project every point of a slab, keeping the correspondence (see ``project_slab``).
+
+    With a finite ``edge_slack``, a virtual edge longer than ``EDGE_SLOPE`` times the
+    two ends' distances to the plane plus ``edge_slack`` is not made: such an edge
+    joins a nearly flat patch of surface lying beside the plane to some other part of
+    the cloud, and its intersection says nothing of where the surface crosses the
+    plane (the point then counts as having no partner).
 
     Returns
     -------
@@ -62,13 +73,21 @@ def project_points(
     if len(points) == 0 or method == "vertical":
         return np.ascontiguousarray(points[:, :2]), points[:, 2] == height
     projected, has_edge = _compound_kernel(
-        np.ascontiguousarray(points, dtype=np.float64), float(height), float(column_radius)
+        np.ascontiguousarray(points, dtype=np.float64),
+        float(height),
+        float(column_radius),
+        float(edge_slack),
     )
     return projected, has_edge
 
 
+# A virtual edge may be at most this many times as long as its ends' distances to the
+# plane together (plus a slack): on a surface sloped more than about 20 degrees it is.
+EDGE_SLOPE = 3.0
+
+
 @njit(cache=True, nogil=True)
-def _compound_kernel(points, height, radius):  # type: ignore[no-untyped-def]
+def _compound_kernel(points, height, radius, slack):  # type: ignore[no-untyped-def]
     """Each point's virtual-edge intersection with the plane, or its own xy (see above)."""
     projected = points[:, :2].copy()
     has_edge = points[:, 2] == height
@@ -85,6 +104,9 @@ def _compound_kernel(points, height, radius):  # type: ignore[no-untyped-def]
                 continue
             p = this[i]
             q = other[partner[i]]
+            reach = EDGE_SLOPE * (abs(p[2] - height) + abs(q[2] - height)) + slack
+            if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2 > reach * reach:
+                continue
             t = (height - p[2]) / (q[2] - p[2])
             projected[side[i], 0] = p[0] + t * (q[0] - p[0])
             projected[side[i], 1] = p[1] + t * (q[1] - p[1])

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from slicer_core.errors import ParameterError
-from slicer_core.projection import _nearest_column_neighbour, merge_close, project_slab
+from slicer_core.projection import (
+    _nearest_column_neighbour,
+    merge_close,
+    project_points,
+    project_slab,
+)
 
 METHODS = ("compound", "vertical", "virtual-edge")
 
@@ -264,3 +269,17 @@ def test_merge_close_is_translation_covariant() -> None:
         rtol=0,
         atol=1e-9,
     )
+
+
+def test_no_virtual_edge_from_a_flat_face_beside_the_plane_to_a_far_wall() -> None:
+    # Regression (a plate whose top face lay in the section band: 134 s for one layer):
+    # face points 0.2 above the plane paired with wall points 2 away below it, and
+    # their intersections filled the face with a patch of thousands of points.
+    rng = np.random.default_rng(5)
+    face = np.column_stack([rng.uniform(-1, 1, (2000, 2)), np.full(2000, 0.2)])
+    wall = np.column_stack([np.full(200, 3.0), rng.uniform(-1, 1, 200), rng.uniform(-1, 0, 200)])
+    points = np.vstack([face, wall])
+    _, bounded = project_points(points, 0.0, method="compound", column_radius=10.0, edge_slack=0.1)
+    _, unbounded = project_points(points, 0.0, method="compound", column_radius=10.0)
+    assert unbounded[:2000].all()  # the paper's rule: any partner within R
+    assert not bounded[:2000].any()
