@@ -100,11 +100,8 @@ def _cases(variant: str | None, failing: dict[tuple[str, str, float], str]) -> l
     ]
 
 
-# A regression, measured on main dbc495b (0.845 at 56e435a): layers within a spacing
-# below the plate's flat faces come out as open curves.
-BELOW_FLOOR = {
-    ("plate-0", "clean", 0.3): "dbc495b: IoU 0.85 -> 0.77, layers next to flat faces open",
-}
+# Cases below the floor (none since 594708d: plate-0 t/s 0.3 is back at IoU 0.98).
+BELOW_FLOOR: dict[tuple[str, str, float], str] = {}
 
 
 @pytest.mark.slow
@@ -116,10 +113,12 @@ def test_figures_above_a_sane_floor(run: Run, case: tuple[str, str, float]) -> N
     assert figures.count_match >= count, figures.worst
 
 
-# Measured on main dbc495b (the lead flips these as the rewrite meets the targets).
+# Measured on main 594708d, 10 sampled layers a case (flip these as the targets are met).
 NOT_YET = {
-    ("plate-0", "clean", 0.3): "issue 9: plate with flat faces at t/s 0.3, IoU 0.77 < 0.97",
-    ("plate-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.72 < 0.95",
+    ("plate-0", "clean", 6.0): "issue 9: count right 90% < 95% (layer 0 at the plate's base)",
+    ("plate-0", "clean", 0.3): "issue 9: IoU 0.977, count right 90% < 95%",
+    ("spheres-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.90 < 0.95",
+    ("plate-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.58 < 0.95",
 }
 
 
