@@ -18,7 +18,7 @@ from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.projection import group_max, merge_groups, project_points
 from slicer_core.quality import result_warnings
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
-from slicer_core.sections import layer_sections
+from slicer_core.sections import flat_outlines, layer_sections
 from slicer_core.spacing import point_spacing, spacing_profile
 
 Progress = Callable[[int, int], None]
@@ -30,8 +30,11 @@ MAX_THREADS = 4
 MERGE_SPACINGS = 0.25
 # A point without a virtual edge is projected vertically (the paper's rule) only when it
 # lies within this many spacings of the plane; farther ones say nothing of where the
-# surface crosses it (measured on horse.ply at t = 6 s: mean IoU 0.961 -> 0.983, a belly
-# layer of 76 open fragments becomes its two rings).
+# surface crosses it. Measured at 40 layers (t about 6 s): 1 s gave horse.ply / fertility
+# mean IoU 0.966 / 0.978 but broke the paper's claim on cat.off (its tail lies flat in a
+# slab: compound's cumulative error 100952 against vertical's 69377); 3 s gives 0.962 /
+# 0.976 and 49611 (28% below vertical; the paper reports 26%); the paper's rule (no
+# limit) 0.956 / 0.969.
 VERTICAL_SPACINGS = 1.0
 # A virtual edge longer than its ends' heights over the plane allow (see
 # project_points) plus this many spacings joins a flat patch to another part.
@@ -226,8 +229,9 @@ def _slice_layer(
     local: NDArray[np.float64] | None,
     params: ResolvedParameters,
 ) -> Layer:
-    projected, on_edge, spacing = _projected_points(band, slab, height, local, params)
+    projected, on_edge, spacing, flat = _projected_points(band, slab, height, local, params)
     contours = layer_sections(projected, on_edge, spacing, params, support=band[:, :2])
+    contours += flat_outlines(flat, params)
     correlated = band[slab]
     return Layer(
         index, height, len(correlated), tuple(contours), _layer_error(correlated, contours)
@@ -240,7 +244,7 @@ def _projected_points(
     height: float,
     local: NDArray[np.float64] | None,
     params: ResolvedParameters,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64] | None]:
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64] | None, NDArray[np.float64]]:
     """The band's projected points, near-coincident ones merged (Step 5).
 
     Every point of the band that has a virtual edge across the plane gives its
@@ -258,6 +262,9 @@ def _projected_points(
     spacing : (k,) float64 or None
         The largest local spacing of each merged point's sources (None without
         ``local``).
+    flat : (f, 2) float64
+        The xy of the slab's other points (no virtual edge, farther from the plane):
+        a surface lying in the slab, outlined apart (``flat_outlines``).
     """
     projected, has_edge = project_points(
         band,
@@ -267,10 +274,12 @@ def _projected_points(
         edge_slack=EDGE_SLACK_SPACINGS * params.point_spacing,
     )
     keep = has_edge.copy()
+    flat = np.zeros((0, 2))
     if params.method == "vertical":  # the baseline: every point projected
         keep[:] = True
     elif params.method == "compound":
         near = np.abs(band[slab, 2] - height) <= VERTICAL_SPACINGS * params.point_spacing
+        flat = band[slab][~near & ~has_edge[slab], :2]
         keep[slab] |= near
     if not keep.all():
         projected, has_edge = projected[keep], has_edge[keep]
@@ -278,8 +287,8 @@ def _projected_points(
     merged, group = merge_groups(projected, MERGE_SPACINGS * params.point_spacing)
     on_edge = np.bincount(group, weights=has_edge, minlength=len(merged)) > 0
     if local is None:
-        return merged, on_edge, None
-    return merged, on_edge, group_max(group, local, len(merged))
+        return merged, on_edge, None, flat
+    return merged, on_edge, group_max(group, local, len(merged)), flat
 
 
 def _layer_error(slab: NDArray[np.float64], contours: Sequence[Contour]) -> LayerError:

@@ -65,6 +65,7 @@ STRIP_SPACINGS = 12.0
 # ... if the class spans at least this many class radii r.
 OPEN_EXTENT = 3.0
 COMPACT = 0.3
+_FLAT = "a surface lying in the slab (no virtual edge): its outline, not a section"
 _PATCH = "a filled patch (a surface lying in the slab), not a section of a wall"
 
 
@@ -138,6 +139,32 @@ def layer_sections(
         for i, ring, hole in zip(checked.kept, checked.oriented, checked.holes, strict=True)
     ]
     return (*contours, *open_contours)
+
+
+def flat_outlines(flat: NDArray[np.float64], params: ResolvedParameters) -> tuple[Contour, ...]:
+    """Outlines of a surface lying in the slab, as open contours (never sections).
+
+    The paper projects such points vertically; they do not cross the plane, so they
+    bound no section, but they are correlated points of the layer: each class of them
+    (threshold r) is reported by its convex outline, so the accuracy metric measures
+    them against where they lie.
+
+    Parameters
+    ----------
+    flat : (f, 2) float64
+    params : ResolvedParameters
+    """
+    if len(flat) < 3:
+        return ()
+    labels = classify_points(flat, cluster_distance=params.cluster_distance)
+    order = np.argsort(labels, kind="stable")
+    outlines = []
+    for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+        hull = shapely.convex_hull(shapely.multipoints(flat[group]))
+        if isinstance(hull, shapely.Polygon) and len(group) >= 3:
+            ring = shapely.get_coordinates(hull.exterior)[:-1]
+            outlines.append(_open(ring, len(group), _FLAT))
+    return tuple(outlines)
 
 
 def _open_curves(

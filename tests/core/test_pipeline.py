@@ -454,4 +454,4 @@ def test_a_flat_disk_inside_one_slab_bounds_no_section() -> None:
     # The disk is either reported as a patch or, farther than one spacing from the
     # plane and without a virtual edge, not projected at all: never a section.
     reasons = [c.reason or "" for c in layer.contours if not c.closed]
-    assert all("patch" in reason for reason in reasons), reasons
+    assert reasons and all("patch" in r or "lying in the slab" in r for r in reasons), reasons
