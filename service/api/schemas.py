@@ -89,6 +89,10 @@ class JobPublic(BaseModel):
     finished_at: datetime | None
     input: JobInput
     parameters: JobCreate
+    warnings: int | None = Field(
+        None,
+        description="Number of warnings in the result's `warnings` list (null until it succeeds).",
+    )
 
     @classmethod
     def from_record(cls, record: JobRecord) -> JobPublic:
@@ -119,6 +123,7 @@ class JobPublic(BaseModel):
                 sha256=record.input_sha256,
             ),
             parameters=JobCreate.model_validate(record.parameter_values),
+            warnings=record.warnings,
         )
 
 

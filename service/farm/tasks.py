@@ -313,7 +313,12 @@ def _merge(
         return "failed"
     shutil.rmtree(folder / "split", ignore_errors=True)
     committed = store.succeed(
-        record.id, attempt, result_path=layout.relative(folder), etag=etag, seconds=elapsed
+        record.id,
+        attempt,
+        result_path=layout.relative(folder),
+        etag=etag,
+        seconds=elapsed,
+        warnings=len(result.warnings),
     )
     if not committed:
         shutil.rmtree(folder, ignore_errors=True)

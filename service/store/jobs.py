@@ -469,7 +469,14 @@ class JobStore:
         )
 
     def succeed(
-        self, job_id: str, attempt: int, *, result_path: str, etag: str, seconds: float
+        self,
+        job_id: str,
+        attempt: int,
+        *,
+        result_path: str,
+        etag: str,
+        seconds: float,
+        warnings: int | None = None,
     ) -> bool:
         """Commit this attempt's result; False (nothing written) if the attempt is stale."""
         return self._finish(
@@ -479,6 +486,7 @@ class JobStore:
             result_path=result_path,
             result_etag=etag,
             seconds=seconds,
+            warnings=warnings,
             error_type=None,
             error_title=None,
             error_detail=None,

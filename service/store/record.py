@@ -47,6 +47,8 @@ class JobRecord:
     updated_at: float
     request_id: str | None = None
     """The X-Request-ID of the POST that created the job (None for jobs from before)."""
+    warnings: int | None = None
+    """Number of warnings of the result (None until it succeeds, and for older jobs)."""
 
     @property
     def parameter_values(self) -> dict[str, Any]:

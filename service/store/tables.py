@@ -52,6 +52,7 @@ jobs = Table(
     Column("result_path", String(500), nullable=True),
     Column("result_etag", String(64), nullable=True),
     Column("seconds", Float, nullable=True),
+    Column("warnings", Integer, nullable=True),  # of the result (null until it succeeds)
     Column("created_at", Float, nullable=False),
     Column("started_at", Float, nullable=True),
     Column("finished_at", Float, nullable=True),

@@ -99,6 +99,7 @@ def _run(spec: JobSpec, store: JobStore, layout: Layout, folder: Path) -> None:
         result_path=layout.relative(folder),
         etag=etag,
         seconds=time.perf_counter() - started,
+        warnings=len(result.warnings),
     )
     if not committed:  # a later attempt owns the job now: leave its files alone
         shutil.rmtree(folder, ignore_errors=True)

@@ -8,6 +8,7 @@ import socket
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.service.conftest import Live, cylinder, live_server, server_settings
@@ -51,6 +52,8 @@ def test_full_lifecycle(live: Live, cloud: Path) -> None:
     assert result.headers["content-type"] == "application/json"
     document = result.json()
     assert document["schema"] == "slicer-result/1"
+    assert done["warnings"] == len(document["warnings"])
+    assert job["warnings"] is None  # not known while queued
     assert len(document["layers"]) == 6
     assert document["source"]["points"] == 3000
     assert document["metrics"]["contours"] >= 6
@@ -64,6 +67,22 @@ def test_full_lifecycle(live: Live, cloud: Path) -> None:
         assert response.status_code == 200, path
         assert response.headers["content-type"] == media_type
         assert response.text.lstrip().startswith(start), response.text[:80]
+
+
+def test_the_job_counts_the_results_warnings(live: Live, tmp_path: Path) -> None:
+    # A one-sided scan (half a cylinder) has no closed section: the result warns, and
+    # the job says how many warnings its result holds.
+    rng = np.random.default_rng(31)
+    angle, z = rng.uniform(0.0, np.pi, 3000), rng.uniform(0.0, 1.0, 3000)
+    path = tmp_path / "half.xyz"
+    np.savetxt(path, np.column_stack([np.cos(angle), np.sin(angle), z]))
+    response = live.submit(path, '{"layers": 6}')
+    assert response.status_code == 202, response.text
+    done = live.wait(response.json()["id"])
+    assert done["status"] == "succeeded", done
+    document = live.client.get(f"/v1/jobs/{done['id']}/result").json()
+    assert document["warnings"], "a one-sided scan must warn"
+    assert done["warnings"] == len(document["warnings"])
 
 
 def test_result_gzip_and_etag(live: Live, cloud: Path) -> None:
