@@ -109,6 +109,7 @@ def layer_sections(
         return _crust_sections(projected, spacing, params)
     if len(projected) == 0:
         return ()
+    where = projected if support is None else support
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
@@ -117,7 +118,7 @@ def layer_sections(
     order = np.argsort(labels, kind="stable")
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
         parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
-        curves = _open_curves(projected, group, spacing, parts, params, support)
+        curves = _open_curves(projected, group, spacing, radii, parts, params, where)
         if curves:
             open_contours.extend(curves)
             continue
@@ -127,18 +128,32 @@ def layer_sections(
                 members_of.append(members)
             else:
                 open_contours.append(_open(traced.points, len(members), traced.reason))
-    rings, members_of = _without_chords(
-        rings, members_of, radii, params, projected if support is None else support, open_contours
-    )
+    rings, members_of = _without_chords(rings, members_of, radii, params, where, open_contours)
     keep = _crossing(projected, rings, members_of, on_edge, params, open_contours)
-    checked = valid_rings([rings[i] for i in keep])
+    sizes = [len(members_of[i]) for i in keep]
+    return _assembled([rings[i] for i in keep], sizes, open_contours)
+
+
+def _assembled(
+    rings: list[NDArray[np.float64]], class_points: list[int], open_contours: list[Contour]
+) -> tuple[Contour, ...]:
+    """The rings that form a valid polygon set as sections, then every open contour
+    (the rings that would break it appended to ``open_contours`` with their reason)."""
+    checked = valid_rings(rings)
     for i, reason in checked.dropped:
-        open_contours.append(_open(rings[keep[i]], len(members_of[keep[i]]), reason))
+        open_contours.append(_open(rings[i], class_points[i], reason))
     contours = [
-        Contour(_frozen(ring), True, hole, signed_area(ring), len(members_of[keep[i]]))
+        Contour(_frozen(ring), True, hole, signed_area(ring), class_points[i])
         for i, ring, hole in zip(checked.kept, checked.oriented, checked.holes, strict=True)
     ]
     return (*contours, *open_contours)
+
+
+def _reach(
+    radii: NDArray[np.float64] | None, members: NDArray[np.intp], params: ResolvedParameters
+) -> float:
+    """The largest class radius r of ``members`` (the fixed r without local radii)."""
+    return params.cluster_distance if radii is None else float(radii[members].max())
 
 
 def flat_outlines(flat: NDArray[np.float64], params: ResolvedParameters) -> tuple[Contour, ...]:
@@ -171,9 +186,10 @@ def _open_curves(
     projected: NDArray[np.float64],
     group: NDArray[np.intp],
     spacing: NDArray[np.float64] | None,
+    radii: NDArray[np.float64] | None,
     parts: list[tuple[NDArray[np.intp], TracedRing]],
     params: ResolvedParameters,
-    support: NDArray[np.float64] | None,
+    support: NDArray[np.float64],
 ) -> list[Contour]:
     """A class that is an open curve (a surface seen from one side), as open polylines.
 
@@ -189,11 +205,7 @@ def _open_curves(
             traced.points
         ):
             return []
-    reach = (
-        params.cluster_distance
-        if spacing is None
-        else float(cluster_radius(spacing[group], params.section_band).max())
-    )
+    reach = _reach(radii, group, params)
     if len(group) < 3 or _is_small_and_compact(projected[group], OPEN_EXTENT * reach):
         return []
     local = params.point_spacing if spacing is None else spacing[group]
@@ -216,9 +228,8 @@ def _open_curves(
     # ... or across a stretch where the band has points but no virtual edge (a nearly
     # flat part of the surface): data, not a gap.
     nearest = np.argmin(gaps, axis=1)
-    where = projected if support is None else support
     facing = [(i, j) for i, j in enumerate(nearest.tolist()) if np.isfinite(gaps[i, j])]
-    if any(_longest_gap(ends[i], ends[j], where, reach) <= reach for i, j in facing):
+    if any(_longest_gap(ends[i], ends[j], support, reach) <= reach for i, j in facing):
         return []
     return [
         _open(piece, len(group), OPEN_SURFACE)
@@ -274,14 +285,8 @@ def _crust_sections(
         _open(line, len(line), reason)
         for line, reason in zip(curves.polylines, curves.reasons, strict=True)
     ]
-    checked = valid_rings(list(curves.rings))
-    for i, reason in checked.dropped:
-        open_contours.append(_open(curves.rings[i], len(curves.rings[i]), reason))
-    contours = [
-        Contour(_frozen(ring), True, hole, signed_area(ring), len(ring))
-        for ring, hole in zip(checked.oriented, checked.holes, strict=True)
-    ]
-    return (*contours, *open_contours)
+    rings = list(curves.rings)
+    return _assembled(rings, [len(ring) for ring in rings], open_contours)
 
 
 def _crossing(
@@ -328,7 +333,7 @@ def _without_chords(
     """
     kept_rings, kept_members = [], []
     for ring, members in zip(rings, members_of, strict=True):
-        reach = params.cluster_distance if radii is None else float(radii[members].max())
+        reach = _reach(radii, members, params)
         starts, ends = ring_edges(ring)
         lengths = np.hypot(*(ends - starts).T)
         gaps = np.zeros(len(lengths))
@@ -414,7 +419,7 @@ def _trace_class(
     traced = walk(params.cluster_distance)
     # The class holds together by its points' own radii: where the walk fails, it may
     # step as far as its sparsest point's radius (a sparse stretch beside a dense one).
-    widest = params.cluster_distance if radii is None else float(radii[members].max())
+    widest = _reach(radii, members, params)
     top = depth == SPLIT_DEPTH  # not for the parts of a split class or an inner wall
     if not traced.closed and top and not patch and widest > WIDER_STEP * params.cluster_distance:
         wider = walk(widest)
