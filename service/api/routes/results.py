@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import enum
+import inspect
 import os
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -23,7 +24,7 @@ from service.results import RESULT_JSON, RESULT_JSON_GZ, export_bytes, load_resu
 from service.storage import ObjectStore
 from service.storage.keys import join
 from service.store import JobRecord, JobStatus, JobStore
-from slicer_core.export import EXPORTS, export_for_extension, svg_layer
+from slicer_core.export import EXPORTS, Export, export_for_extension, svg_layer
 from slicer_core.export.table import DEFAULT_PIXEL_SIZE
 
 router = APIRouter(prefix="/jobs", tags=["results"])
@@ -220,24 +221,13 @@ PixelSize = Annotated[
 ]
 
 
-def _alias(extension: str) -> Callable[..., Response]:
-    """The handler of ``/result.EXTENSION``: `get_job_result_format` for that one format
-    (with the ``pixel_size`` query of the PNG masks only where it applies)."""
-    fixed = ResultFormat(extension)
+def _export_handler(entry: Export) -> Callable[..., Response]:
+    """The handler of ``/result.EXTENSION`` for one entry of the export table:
+    `get_job_result_format` with that format fixed. Its signature keeps only the options
+    the entry takes (``pixel_size`` for the PNG masks), so each route declares its own."""
+    fixed = ResultFormat(entry.extension)
 
     def handler(
-        job_id: str,
-        request: Request,
-        store: StoreDep,
-        storage: StorageDep,
-        owner: OwnerDep,
-        if_none_match: IfNoneMatch = None,
-    ) -> Response:
-        return get_job_result_format(
-            job_id, fixed, request, store, storage, owner, if_none_match, DEFAULT_PIXEL_SIZE
-        )
-
-    def masks_handler(
         job_id: str,
         request: Request,
         store: StoreDep,
@@ -250,20 +240,25 @@ def _alias(extension: str) -> Callable[..., Response]:
             job_id, fixed, request, store, storage, owner, if_none_match, pixel_size
         )
 
-    chosen = masks_handler if export_for_extension(extension).name == "png-zip" else handler
-    chosen.__doc__ = f"The same as ``result.{{format}}`` with format ``{extension}``."
-    return chosen
+    signature = inspect.signature(handler)
+    taken = _EXPORT_OPTIONS.get(entry.name, ())
+    kept = [p for p in signature.parameters.values() if p.name in taken or p.name not in _OPTIONS]
+    handler.__signature__ = signature.replace(parameters=kept)  # type: ignore[attr-defined]
+    handler.__name__ = f"get_job_result_{entry.name.replace('-', '_')}"
+    handler.__doc__ = f"The same as ``result.{{format}}`` with format ``{entry.extension}``."
+    return handler
 
 
-# One route per file export too (/result.svg and /result.cli are DESIGN §4's URLs): each
-# declares one media type, so a generated client reads its bytes (it types result.{format}
-# by its first media type, JSON); ids getJobResultSvg, getJobResultCli, getJobResult3mf, ...
-_ALIASES = {
-    entry.extension: "getJobResult"
-    + "".join(part[:1].upper() + part[1:] for part in entry.extension.replace("-", ".").split("."))
-    for entry in EXPORTS
-    if entry.name != "json"
-}
+_OPTIONS = ("pixel_size",)
+"""The query options of `get_job_result_format` that only some exports take."""
+_EXPORT_OPTIONS = {"png-zip": ("pixel_size",)}
+"""Per export name, the options of `_OPTIONS` that its route declares."""
+
+
+def _operation_id(entry: Export) -> str:
+    """``getJobResult`` + the extension in camel case: getJobResultSvg, getJobResultSheetSvg."""
+    parts = entry.extension.replace("-", ".").split(".")
+    return "getJobResult" + "".join(part[:1].upper() + part[1:] for part in parts)
 
 
 @router.get(
@@ -340,14 +335,18 @@ async def get_job_layer_svg(
     return Response(text, media_type=SVG)
 
 
-for _extension, _operation in _ALIASES.items():  # before result.{format} in the route list
-    _entry = export_for_extension(_extension)
+# One route per file export too (/result.svg and /result.cli are DESIGN §4's URLs): each
+# declares one media type, so a generated client reads its bytes (it types result.{format}
+# by its first media type, JSON); ids getJobResultSvg, getJobResultCli, getJobResult3mf, ...
+for _entry in EXPORTS:  # each inserted before result.{format} in the route list
+    if _entry.name == "json":
+        continue  # the document is /result (and result.json)
     router.add_api_route(
-        f"/{{job_id}}/result.{_extension}",
-        _alias(_extension),
+        f"/{{job_id}}/result.{_entry.extension}",
+        _export_handler(_entry),
         methods=["GET"],
-        operation_id=_operation,
-        summary=f"{_entry.title} (the same as result.{{format}} with format {_extension})",
+        operation_id=_operation_id(_entry),
+        summary=f"{_entry.title} (the same as result.{{format}} with format {_entry.extension})",
         response_class=Response,
         responses=_binary(_entry.media_type.split(";")[0], f"{_entry.title}."),
     )
