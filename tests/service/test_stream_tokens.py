@@ -258,3 +258,44 @@ def test_with_keys_off_a_token_is_issued_and_not_needed(live: Live, cloud: Path)
     for token in (body["token"], "anything"):
         found = events(live.client, f"/v1/jobs/{job_id}/events", params={"token": token})
         assert found[-1][0] == "status"
+
+
+def first_event(client: httpx.Client, url: str) -> tuple[str | None, Any]:
+    """Open the SSE stream, read its first event, then hang up (as a dropped connection)."""
+    event = None
+    with client.stream("GET", url) as stream:
+        assert stream.status_code == 200, stream.read()
+        for line in stream.iter_lines():
+            if line.startswith("event:"):
+                event = line.removeprefix("event:").strip()
+            elif line.startswith("data:"):
+                return event, json.loads(line.removeprefix("data:"))
+    raise AssertionError("the stream ended without an event")
+
+
+def test_a_stream_reopened_after_its_token_expired_is_401_and_a_fresh_token_opens_it(
+    tmp_path: Path,
+) -> None:
+    """An ``EventSource`` reconnects with the URL it was given: once that token has
+    expired the reconnect gets 401, and the page must ask for a fresh token, which works.
+
+    No workers: the job stays queued, so the stream stays open until the client hangs up.
+    The lifetime (5 s, so at least 4 s after rounding) comes from the settings.
+    """
+    cloud = cylinder(tmp_path / "c.xyz", points=300)
+    settings = server_settings(tmp_path / "data", api_keys=KEYS, stream_token_ttl_s=5.0)
+    with live_server(settings, run_workers=False) as live:
+        job_id = live.submit(cloud, headers=ALICE).json()["id"]
+        body = token_for(live, job_id)
+        assert first_event(live.client, body["events_url"]) == (
+            "progress",
+            {"status": "queued", "layers_done": 0, "layers_total": 8},
+        )
+        expires_at = int(body["token"].split(".")[0])
+        time.sleep(max(0.0, expires_at - time.time()) + 0.05)
+        assert_unauthorized(live.client.get(body["events_url"]), "expired")
+        fresh = token_for(live, job_id)
+        assert fresh["token"] != body["token"]
+        assert first_event(live.client, fresh["events_url"])[1]["status"] == "queued"
+        # ... and the expired one stays refused beside it.
+        assert_unauthorized(live.client.get(body["events_url"]), "expired")
