@@ -8,8 +8,10 @@ times each entry of the export table and the service's gzip of the JSON, best of
     nice .venv/bin/python -m tests.benchmarks.bench_exports [--result saved.json]
 
 Target (issue 10): every export <= 0.5 s. On a shared machine the load changes every
-figure; the ratio to the baseline (the JSON gzipped at level 1, timed in the same run)
-does not: at 54 ms for the baseline (load 5), 0.5 s is 9.3 times the baseline.
+wall-clock figure, so each export is also given in CPU seconds of this process (every
+export runs on one thread: on an idle core its wall-clock time) and as a multiple of a
+baseline timed in the same run (the JSON gzipped at level 1, in CPU seconds): at 54 ms
+for the baseline (load 5), 0.5 s is 9.3 times the baseline. The verdict is on CPU seconds.
 """
 
 from __future__ import annotations
@@ -33,15 +35,16 @@ from tests.benchmarks.bench_speed import cloud
 TARGET_SECONDS = 0.5
 
 
-def best_of(repeat: int, make: Callable[[], bytes]) -> tuple[float, int]:
-    """Best wall-clock seconds of ``repeat`` calls, and the size of what was made."""
-    best = float("inf")
+def best_of(repeat: int, make: Callable[[], bytes]) -> tuple[float, float, int]:
+    """Best wall-clock and CPU seconds of ``repeat`` calls, and the size of what was made."""
+    wall = cpu = float("inf")
     size = 0
     for _ in range(repeat):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         size = len(make())
-        best = min(best, time.perf_counter() - started)
-    return best, size
+        cpu = min(cpu, time.process_time() - started_cpu)
+        wall = min(wall, time.perf_counter() - started)
+    return wall, cpu, size
 
 
 def sliced(points: int, layers: int, seed: int) -> SliceResult:
@@ -50,8 +53,11 @@ def sliced(points: int, layers: int, seed: int) -> SliceResult:
     from slicer_core.pipeline import slice_point_cloud
 
     source, cloud_points = cloud(points, seed)
+    # at true size, so that the masks' default pixel is a printer's: the horse is in metres
+    # (183 mm long), the torus 2.8 units across (112 mm at scale 40)
+    size = {"units": "m"} if source == "horse.ply" else {"scale": 40.0}
     started = time.perf_counter()
-    result = slice_point_cloud(cloud_points, SliceParameters(layers=layers))
+    result = slice_point_cloud(cloud_points, SliceParameters(layers=layers, **size))
     print(f"sliced {points} samples of {source} in {time.perf_counter() - started:.1f} s")
     return result
 
@@ -108,21 +114,22 @@ def main(argv: list[str] | None = None) -> int:
     table = exports(result, args.pixels)
     baseline_name = "json gzip level 1 (service)"
     table[baseline_name]()
-    baseline, _ = best_of(args.repeat, table[baseline_name])
-    print(f"baseline in this run: {baseline_name} {baseline * 1000:.1f} ms (54 ms at load 5)")
+    _, baseline, _ = best_of(args.repeat, table[baseline_name])
+    print(f"baseline in this run: {baseline_name} {baseline * 1000:.1f} ms CPU (54 ms at load 5)")
+    print(f"  {'export':36s} {'wall ms':>8s} {'CPU ms':>8s} {'x baseline':>10s} {'MB':>8s}")
     for name, make in table.items():
         make()  # warm: imports, numba compilation
-        seconds, size = best_of(args.repeat, make)
+        wall, cpu, size = best_of(args.repeat, make)
         verdict = ""
         if "gzip" not in name:
-            verdict = "met" if seconds <= TARGET_SECONDS else "MISSED"
-            missed += seconds > TARGET_SECONDS
-        ratio = seconds / baseline
+            verdict = "met" if cpu <= TARGET_SECONDS else "MISSED"
+            missed += cpu > TARGET_SECONDS
         print(
-            f"  {name:36s} {seconds * 1000:8.1f} ms {ratio:6.2f} x baseline "
-            f"{size / 1e6:8.2f} MB  {verdict}"
+            f"  {name:36s} {wall * 1000:8.1f} {cpu * 1000:8.1f} {cpu / baseline:10.2f} "
+            f"{size / 1e6:8.2f}  {verdict}"
         )
-    print(f"target <= {TARGET_SECONDS:g} s per export: {'met' if not missed else 'MISSED'}")
+    verdict = "met" if not missed else "MISSED"
+    print(f"target <= {TARGET_SECONDS:g} s (CPU) per export: {verdict}")
     print(f"load average after {os.getloadavg()}")
     return 0
 
