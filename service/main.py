@@ -19,7 +19,7 @@ from fastapi.openapi.utils import get_openapi
 from service.api.deps import get_owner
 from service.api.middleware import RequestContextMiddleware, route_templates
 from service.api.problems import install_problem_handlers, problem_responses, use_problem_media_type
-from service.api.routes import events, health, jobs, results
+from service.api.routes import events, health, jobs, points, results
 from service.api.routes.docs import install_docs
 from service.api.routes.viewer import install_viewer
 from service.cli import package_version
@@ -121,14 +121,17 @@ def create_app(settings: Settings | None = None, *, run_workers: bool = True) ->
     v1 = APIRouter(
         prefix="/v1", dependencies=[Depends(get_owner)], responses=problem_responses(401)
     )
-    for module in (jobs, results):
+    for module in (jobs, results, points):
         v1.include_router(module.router)
     app.include_router(v1)
     # the events take a stream token instead of the header: each route checks its caller
     app.include_router(events.router, prefix="/v1")
     app.include_router(health.router)
     app.state.route_templates = route_templates(  # the metrics' route labels
-        (v1.prefix, jobs.router), (v1.prefix, results.router), ("/v1", events.router)
+        (v1.prefix, jobs.router),
+        (v1.prefix, results.router),
+        (v1.prefix, points.router),
+        ("/v1", events.router),
     )
     install_docs(app)
     install_viewer(app)

@@ -15,9 +15,14 @@ import hashlib
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from service.storage import ObjectStore
 from service.storage.keys import join
 from slicer_core.export import ExportOptions, export_named, result_from_json, result_to_json_bytes
+from slicer_core.io import load_input
+from slicer_core.layer_points import LayerPoints, layer_points
+from slicer_core.mesh import Mesh
 from slicer_core.result import SliceResult
 
 RESULT_JSON = "result.json"
@@ -66,3 +71,25 @@ def export_bytes(
     """
     options = ExportOptions(date=day, pixel_size=pixel_size)
     return export_named(name).write(load_result(storage, key), options)
+
+
+@lru_cache(maxsize=2)  # a 1M-point cloud is 24 MB placed: two jobs' clouds at most
+def load_layer_points(
+    storage: ObjectStore, input_key: str, input_format: str, as_points: bool, result_key: str
+) -> LayerPoints | None:
+    """The points of each layer of the result stored under ``result_key``, read from the
+    job's stored input (``input_key``, read as the worker read it); None for a mesh,
+    which is cut exactly and has no layer points.
+
+    Raises
+    ------
+    FileNotFoundError
+        When the input or the result is gone.
+    """
+    result = load_result(storage, result_key)
+    with storage.local_path(input_key) as path:
+        loaded = load_input(path, format=input_format, as_points=as_points)
+    if isinstance(loaded, Mesh):
+        return None
+    heights = np.array([layer.z for layer in result.layers], dtype=np.float64)
+    return layer_points(loaded.points, result.parameters, heights)

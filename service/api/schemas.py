@@ -10,6 +10,7 @@ from typing import Literal
 from pydantic import BaseModel, Field
 
 from service.api.parameters import SliceParametersIn
+from service.api.result_models import Count, Point2
 from service.store import DeliveryRecord, DeliveryStatus, JobRecord, JobStatus
 
 
@@ -153,6 +154,23 @@ class StreamTokenPublic(BaseModel):
     expires_at: datetime = Field(description="When the token stops working.")
     expires_in: int = Field(description="Seconds from now until then.")
     events_url: str = Field(description="The job's events URL with the token.")
+
+
+class LayerPointsPublic(BaseModel):
+    """One layer's input points, in the result's frame, to draw under its contours."""
+
+    index: int = Field(description="The layer's index.")
+    z: float = Field(description="The layer's height (``layers[index].z``).")
+    total: Count = Field(description="The layer's points (``layers[index].points``).")
+    count: Count = Field(description="How many are in ``points``: ``min(total, limit)``.")
+    sampled: bool = Field(
+        description="True when ``count < total``: ``points`` is an even sample of the "
+        "layer's points (every ``total / count``-th in height order)."
+    )
+    points: list[Point2] = Field(
+        description="x, y of each point in the frame of the contours (millimetres on the "
+        "bed once placed): the points of the slab ``|z - h| <= t/2`` the layer was scored on."
+    )
 
 
 class Health(BaseModel):

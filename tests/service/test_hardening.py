@@ -331,7 +331,7 @@ def test_result_files_deleted_by_hand_are_410(live: Live, cloud: Path) -> None:
     done = live.wait(job["id"])
     assert done["status"] == "succeeded"
     shutil.rmtree(live.settings.data_dir / "results" / job["id"])
-    for path in ("result", "result.svg", "result.cli", "layers/0.svg"):
+    for path in ("result", "result.svg", "result.cli", "layers/0.svg", "layers/0/points"):
         assert_problem(live.client.get(f"/v1/jobs/{job['id']}/{path}"), 410)
     assert live.client.delete(f"/v1/jobs/{job['id']}").status_code == 204
     assert_problem(live.client.get(f"/v1/jobs/{job['id']}/result"), 404)

@@ -32,6 +32,7 @@ def test_operation_ids_are_stable() -> None:
         "createStreamToken",
         "deleteJob",
         "getJob",
+        "getJobLayerPoints",
         "getJobLayerSvg",
         "getJobResult",
         "getJobResult3mf",
@@ -70,7 +71,7 @@ def test_api_conforms_to_its_schema(tmp_path: Path) -> None:
     with live_server(settings_) as live:
         loaded = schemathesis.openapi.from_url(f"{live.url}/openapi.json")
         operations = [result.ok() for result in loaded.get_all_operations()]
-        assert len(operations) == 17
+        assert len(operations) == 18
         for operation in operations:
             _check(operation)
 

@@ -18,7 +18,14 @@ from tests.service.conftest import live_server, server_settings
 from tests.service.s3 import S3Server
 from tests.service.test_api import assert_problem
 
-RESULT_PATHS = ["result", "result.svg", "result.cli", "result.3mf", "layers/0.svg"]
+RESULT_PATHS = [
+    "result",
+    "result.svg",
+    "result.cli",
+    "result.3mf",
+    "layers/0.svg",
+    "layers/0/points",
+]
 
 
 @pytest.mark.parametrize("backend", ["local", "s3"])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import io
 import json
 import os
 import re
@@ -25,6 +26,8 @@ from urllib.parse import urlsplit
 import httpx
 import numpy as np
 import pytest
+from numpy.typing import NDArray
+from PIL import Image
 from selenium import webdriver
 from selenium.common.exceptions import TimeoutException
 from selenium.webdriver.chrome.service import Service
@@ -459,6 +462,13 @@ def test_bunny_in_the_browser(
         warnings = [li.text for li in browser.find_elements(By.CSS_SELECTOR, "#warnings li")]
         assert warnings == (result["warnings"] or ["none"])
         _check_downloads(browser, live, job_id, downloads, {})
+        toggle = browser.find_element(By.ID, "points-toggle")
+        assert toggle.is_enabled() is as_points  # a mesh is cut exactly: no points
+        if as_points:  # the middle layer's points, drawn under its sections
+            toggle.click()
+            _wait(browser, lambda d: d.find_elements(By.CSS_SELECTOR, "path.points"), 60)
+            (drawn,) = browser.find_elements(By.CSS_SELECTOR, "#layer-view path.points")
+            assert len(_dots(drawn.get_attribute("d"))) == layers[middle]["points"] > 0
         _screenshot(browser, f"viewer-bunny-{'points' if as_points else 'mesh'}.png")
 
         logs.read()
@@ -524,6 +534,98 @@ def test_with_keys_the_key_is_typed_once_and_events_use_a_stream_token(
         assert submitted
         sent = {name.lower(): value for name, value in submitted[0]["headers"].items()}
         assert sent["authorization"] == f"Bearer {KEY}"
+
+
+def _dots(d: str | None) -> list[Point]:
+    """The points of a path ``d`` made of ``M x yh0`` subpaths (one round dot each)."""
+    assert d, "an empty path"
+    dots = []
+    for chunk in d.split("M")[1:]:
+        x, y = chunk.removesuffix("h0").split()
+        dots.append((float(x), float(y)))
+    return dots
+
+
+def _pixels(driver: WebDriver) -> NDArray[np.int16]:
+    """The layer view as the browser paints it: (h, w, 3) RGB."""
+    view = driver.find_element(By.ID, "layer-view")
+    driver.execute_script("arguments[0].scrollIntoView({block: 'center'})", view)
+    with Image.open(io.BytesIO(view.screenshot_as_png)) as image:
+        return np.asarray(image.convert("RGB"), dtype=np.int16)
+
+
+@pytest.mark.slow
+def test_the_layers_points_are_drawn_under_its_sections(tmp_path: Path, browser: WebDriver) -> None:
+    """The toggle "points" draws each layer's points from the API, dot for dot, under the
+    sections; in cm with scale 2, so they are placed as the contours are."""
+    cloud = tube(tmp_path / "tube.xyz")
+    layers = 5
+    with live_server(server_settings(tmp_path / "data")) as live:
+        _open(browser, live.url)
+        logs = Logs(browser)
+        job_id = _submit(browser, cloud, {"layers": str(layers), "units": "cm", "scale": "2"})
+        _wait_finished(browser, 120)
+        result = live.client.get(f"/v1/jobs/{job_id}/result").json()
+        view = browser.find_element(By.ID, "layer-view")
+        toggle = browser.find_element(By.ID, "points-toggle")
+        assert toggle.is_enabled() and not toggle.is_selected()
+        assert view.find_elements(By.CSS_SELECTOR, "path.points") == []
+        without = _pixels(browser)
+        toggle.click()
+        slider = browser.find_element(By.ID, "layer-slider")
+        for index in range(layers):
+            if index:
+                slider.send_keys(Keys.ARROW_RIGHT)
+            layer = result["layers"][index]
+            served = live.client.get(f"/v1/jobs/{job_id}/layers/{index}/points").json()
+            assert served["count"] == served["total"] == layer["points"] > 100
+            _wait(
+                browser,
+                lambda d, i=index: d.execute_script(
+                    "const v = document.getElementById('layer-view');"
+                    "return v.dataset.layer === arguments[0] && !!v.querySelector('path.points')",
+                    str(i),
+                ),
+                30,
+            )
+            (drawn,) = view.find_elements(By.CSS_SELECTOR, "path.points")
+            dots = _dots(drawn.get_attribute("d"))
+            assert len(dots) == int(drawn.get_attribute("data-count") or -1) == served["count"]
+            assert dots == [(float(x), float(y)) for x, y in served["points"]]
+            first = browser.execute_script(
+                "return document.querySelector('#layer-view g').firstElementChild.classList[0]"
+            )
+            assert first == "points"  # under the sections and curves
+            _check_drawn_layer(browser, layer)  # the contours as before
+            info = browser.find_element(By.ID, "layer-info").text
+            assert f"points drawn\n{served['count']} of {served['total']}" in info, info
+        slider.send_keys(Keys.HOME)
+        _wait(
+            browser,
+            lambda d: (
+                d.find_element(By.ID, "layer-view").get_attribute("data-layer") == "0"
+                and d.find_elements(By.CSS_SELECTOR, "#layer-view path.points")
+            ),
+            30,
+        )
+        with_points = _pixels(browser)
+        assert with_points.shape == without.shape
+        changed = np.abs(with_points - without).max(axis=2) > 40
+        darker = with_points.sum(axis=2) < without.sum(axis=2)
+        # hundreds of dots of 4 px on two rings: many pixels, all of them darkened
+        assert changed.sum() > 300, changed.sum()
+        assert (changed & ~darker).sum() < 0.02 * changed.sum()
+        _screenshot(browser, "viewer-points.png")
+        toggle.click()
+        assert view.find_elements(By.CSS_SELECTOR, "path.points") == []
+
+        logs.read()
+        assert logs.errors() == []
+        assert logs.foreign(live.url) == []
+        fetched = [r["url"] for r in logs.requests if "/points" in r["url"]]
+        assert sorted(fetched) == sorted(
+            f"{live.url}/v1/jobs/{job_id}/layers/{i}/points" for i in range(layers)
+        )  # once per layer: the way back to layer 0 used what was fetched
 
 
 FORM_PROBE = """

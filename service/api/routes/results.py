@@ -57,7 +57,7 @@ class OpenFileResponse(FileResponse):
         yield anyio.wrap_file(self._handle)
 
 
-def _finished(store: JobStore, owner: str, job_id: str) -> tuple[JobRecord, str]:
+def finished_job(store: JobStore, owner: str, job_id: str) -> tuple[JobRecord, str]:
     """The job and the folder (key prefix) of its result files; 409 unless it succeeded,
     410 once it expired."""
     record = get_own_job(store, owner, job_id)
@@ -80,7 +80,7 @@ def _expired(job_id: str) -> ProblemError:
     )
 
 
-def _gone(store: JobStore, owner: str, job_id: str) -> ProblemError:
+def gone_problem(store: JobStore, owner: str, job_id: str) -> ProblemError:
     """The result files are missing: 404 when the job was deleted meanwhile, else 410."""
     record = get_own_job(store, owner, job_id)  # raises the 404 of a job deleted meanwhile
     if record.status == JobStatus.EXPIRED:  # expired meanwhile
@@ -90,7 +90,7 @@ def _gone(store: JobStore, owner: str, job_id: str) -> ProblemError:
     )
 
 
-def _not_modified(if_none_match: str | None, etag: str) -> bool:
+def not_modified(if_none_match: str | None, etag: str) -> bool:
     if if_none_match is None:
         return False
     candidates = {tag.strip().removeprefix("W/") for tag in if_none_match.split(",")}
@@ -107,16 +107,16 @@ def _file(
     **headers: str,
 ) -> Response:
     headers = {"ETag": etag, "Cache-Control": "private, max-age=31536000, immutable", **headers}
-    if _not_modified(if_none_match, etag):
+    if not_modified(if_none_match, etag):
         return Response(status_code=304, headers=headers)
     try:
         handle = storage.open(key)  # whole before the 200 starts; closed by the response
     except FileNotFoundError:
-        raise _gone(*served) from None
+        raise gone_problem(*served) from None
     return OpenFileResponse(handle, key, media_type=media_type, headers=headers)
 
 
-_NOT_MODIFIED = {304: {"description": "Not modified (If-None-Match matched the ETag)."}}
+NOT_MODIFIED = {304: {"description": "Not modified (If-None-Match matched the ETag)."}}
 _BINARY = {"type": "string", "format": "binary"}
 _DOCUMENT = {"$ref": f"#/components/schemas/{ResultDocument.__name__}"}  # via getJobResult
 
@@ -127,7 +127,7 @@ def _binary(
     """The responses of a route whose 200 is a file of this media type (bytes, not JSON)."""
     return {
         200: {"content": {media_type: {"schema": _BINARY}}, "description": description},
-        **(_NOT_MODIFIED if etag else {}),
+        **(NOT_MODIFIED if etag else {}),
         **_ERRORS,
     }
 
@@ -178,7 +178,7 @@ def _json(
     response_model=ResultDocument,
     responses={
         200: {"description": "The result document (gzip-encoded when the client accepts it)."},
-        **_NOT_MODIFIED,
+        **NOT_MODIFIED,
         **_ERRORS,
     },
 )
@@ -191,7 +191,7 @@ def get_job_result(
     if_none_match: IfNoneMatch = None,
 ) -> Response:
     """The JSON of DESIGN §4; gzip-encoded when the client accepts it; ETag and 304."""
-    record, folder = _finished(store, owner, job_id)
+    record, folder = finished_job(store, owner, job_id)
     return _json(record, storage, folder, (store, owner, job_id), request, if_none_match)
 
 
@@ -211,7 +211,7 @@ def _exports_content() -> dict[int | str, dict[str, Any]]:
         content.setdefault(media_type, {"schema": schema})
     return {
         200: {"content": content, "description": "The result in the format asked for."},
-        **_NOT_MODIFIED,
+        **NOT_MODIFIED,
         **problem_responses(401, 404, 409, 410, 422),
     }
 
@@ -281,7 +281,7 @@ def get_job_result_format(
     """One export: ``json`` is the document of ``/result``; the others are made from it on
     first request (then cached), with an ETag of the document, the format and its options.
     Printable formats (svg, cli, 3mf, zip) hold only closed sections."""
-    record, folder = _finished(store, owner, job_id)
+    record, folder = finished_job(store, owner, job_id)
     served = (store, owner, job_id)
     entry = export_for_extension(str(format.value))
     if entry.name == "json":
@@ -291,7 +291,7 @@ def get_job_result_format(
     headers = {"ETag": etag, "Cache-Control": "private, max-age=31536000, immutable"}
     if entry.extension != "svg" and not entry.extension.endswith(".svg"):
         headers["Content-Disposition"] = f'attachment; filename="{record.id}.{entry.extension}"'
-    if _not_modified(if_none_match, etag):
+    if not_modified(if_none_match, etag):
         return Response(status_code=304, headers=headers)
     document = join(folder, RESULT_JSON)
     finished = record.finished_at if record.finished_at is not None else 0.0
@@ -301,7 +301,7 @@ def get_job_result_format(
             raise FileNotFoundError(document)
         data = export_bytes(storage, document, entry.name, day=day, pixel_size=pixel_size)
     except FileNotFoundError:
-        raise _gone(*served) from None
+        raise gone_problem(*served) from None
     return Response(data, media_type=entry.media_type, headers=headers)
 
 
@@ -320,11 +320,11 @@ async def get_job_layer_svg(
     owner: OwnerDep,
 ) -> Response:
     """A drawing of one layer's contours (404 when the index is beyond the last layer)."""
-    _, folder = await anyio.to_thread.run_sync(_finished, store, owner, job_id)
+    _, folder = await anyio.to_thread.run_sync(finished_job, store, owner, job_id)
     try:
         result = await anyio.to_thread.run_sync(load_result, storage, join(folder, RESULT_JSON))
     except FileNotFoundError:
-        raise await anyio.to_thread.run_sync(_gone, store, owner, job_id) from None
+        raise await anyio.to_thread.run_sync(gone_problem, store, owner, job_id) from None
     if index >= len(result.layers):
         raise ProblemError(
             404,

@@ -53,3 +53,21 @@ export function drawLayer(svg, layer, frame) {
   });
   svg.append(plane);
 }
+
+/**
+ * Draw a layer's points (the body of GET .../layers/{index}/points) under its sections:
+ * one path of zero-length subpaths `M x yh0`, each a round dot. Nothing happens when the
+ * drawing shows another layer meanwhile (the points came late). Returns whether it drew.
+ */
+export function drawPoints(svg, body) {
+  const plane = svg.querySelector("g");
+  if (!plane || svg.dataset.layer !== String(body.index)) return false;
+  plane.querySelector("path.points")?.remove();
+  if (!body.points.length) return true;
+  const d = body.points.map(([x, y]) => `M${x} ${y}h0`).join("");
+  const path = svgElement("path", { class: "points", d });
+  path.dataset.count = String(body.count);
+  path.dataset.total = String(body.total);
+  plane.prepend(path);  // first: under the sections and curves
+  return true;
+}

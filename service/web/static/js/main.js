@@ -4,7 +4,7 @@
 import { ApiError, apiKey, authRequired, jobPath, requestJson, setApiKey } from "./api.js";
 import { renderDownloads } from "./downloads.js";
 import { buildParametersForm } from "./form.js";
-import { drawLayer, frameOf } from "./layers.js";
+import { drawLayer, drawPoints, frameOf } from "./layers.js";
 import {
   fileDescription,
   loadDocument,
@@ -23,6 +23,7 @@ const state = {
   result: null,
   frame: null,
   jobId: null,
+  points: new Map(),  // layer index -> the promise of its points (this job's)
 };
 
 function showMessage(text) {
@@ -102,12 +103,44 @@ function showLayer(index) {
     "open curves": layer.contours.length - closed.length,
     "mean error": layer.error ? number(layer.error.mean) : "not scored",
   };
+  if ($("points-toggle").checked) rows["points drawn"] = "…";
+
   $("layer-info").replaceChildren(
     ...Object.entries(rows).flatMap(([name, value]) => [
       Object.assign(document.createElement("dt"), { textContent: name }),
       Object.assign(document.createElement("dd"), { textContent: String(value) }),
     ]),
   );
+  if ($("points-toggle").checked) showPoints(index).catch(fail);
+}
+
+/** Fetch (once per layer) and draw the points of layer `index`, if it is still shown. */
+async function showPoints(index) {
+  const { jobId } = state;
+  if (!state.points.has(index)) {
+    const path = jobPath(jobId, `/layers/${index}/points`);
+    const loading = requestJson(path);
+    loading.catch(() => state.points.delete(index));  // a failure may be retried
+    state.points.set(index, loading);
+  }
+  const body = await state.points.get(index);
+  if (jobId !== state.jobId || !$("points-toggle").checked) return;
+  if (!drawPoints($("layer-view"), body)) return;
+  const drawn = [...$("layer-info").querySelectorAll("dt")].find((dt) => dt.textContent === "points drawn");
+  if (drawn) {
+    drawn.nextElementSibling.textContent =
+      `${body.count} of ${body.total}${body.sampled ? " (an even sample)" : ""}`;
+  }
+}
+
+function setupPointsToggle(result) {
+  const toggle = $("points-toggle");
+  const mesh = result.source?.kind === "mesh";
+  toggle.disabled = mesh;
+  if (mesh) toggle.checked = false;
+  $("points-label").title = mesh
+    ? "A mesh is cut exactly: its layers have no points (slice it with as_points to see them)."
+    : "Draw the layer's input points under its sections.";
 }
 
 function showResult(result) {
@@ -130,6 +163,8 @@ function showResult(result) {
     ),
   );
   renderDownloads($("downloads"), state.outputs, state.jobId, fail);
+  state.points = new Map();
+  setupPointsToggle(result);
   $("result-panel").hidden = false;
   const slider = $("layer-slider");
   if (!result.layers.length) {
@@ -202,6 +237,9 @@ async function submit(event) {
 async function start() {
   setupKey();
   $("layer-slider").addEventListener("input", (event) => showLayer(Number(event.target.value)));
+  $("points-toggle").addEventListener("change", () => {
+    if (state.result?.layers.length) showLayer(Number($("layer-slider").value));
+  });
   $("job-form").addEventListener("submit", (event) => submit(event).catch(fail));
   const doc = await loadDocument();
   $("parameters-loading").remove();
