@@ -162,6 +162,11 @@ def test_a_python_client_drives_a_job_end_to_end(
                     assert read_3mf(data), "lib3mf reads the package back"
             sheet = _module(results, "get_job_result_sheet_svg").sync(client=client, job_id=job.id)
             assert b"<svg" in sheet.payload.read()
+            points = _module(results, "get_job_layer_points").sync(
+                client=client, job_id=job.id, index=0
+            )
+            assert isinstance(points, models.LayerPointsPublic), points
+            assert points.total == points.count == result.layers[0].points == len(points.points)
 
             missing = get_job.sync(client=client, job_id="no-such-job")
             assert isinstance(missing, models.Problem) and missing.status == 404
