@@ -17,7 +17,6 @@ from slicer_core.export.printable import (
     bounds,
     millimetres_per_unit,
     printable_layers,
-    signed_area,
 )
 from slicer_core.export.raster import MaskFrame, Rasteriser
 from slicer_core.export.table import DEFAULT_PIXEL_SIZE
@@ -67,7 +66,7 @@ def png_zip_bytes(result: SliceResult, *, pixel_size: float = DEFAULT_PIXEL_SIZE
             name = f"layer-{position:05d}.png"
             image = png_rows(frame.width, frame.height, *rasteriser.rows(layer.rings))
             package.writestr(zipfile.ZipInfo(name, _ZIP_TIME), image)
-            area = sum(signed_area(ring) for ring in layer.rings) * scale * scale
+            area = sum(layer.areas) * scale * scale
             entries.append(
                 {
                     "file": name,

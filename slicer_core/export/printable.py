@@ -36,6 +36,9 @@ class PrintLayer:
         counter-clockwise, holes clockwise (positive area for outers).
     holes : tuple of bool
         For each ring, whether it is a hole.
+    areas : tuple of float
+        For each ring, its `signed_area` (mm2 at scale 1): positive for outer rings,
+        negative for holes.
     """
 
     index: int
@@ -43,6 +46,7 @@ class PrintLayer:
     top: float
     rings: tuple[NDArray[np.float64], ...]
     holes: tuple[bool, ...]
+    areas: tuple[float, ...] = ()
 
 
 def printable_layers(result: SliceResult) -> tuple[PrintLayer, ...]:
@@ -64,26 +68,61 @@ def printable_layers(result: SliceResult) -> tuple[PrintLayer, ...]:
         One per layer of the result, empty layers included (a printer needs the void).
     """
     half = float(result.parameters.layer_thickness) / 2.0
-    layers = []
-    for layer in sorted(result.layers, key=lambda layer: float(layer.z)):
-        rings: list[NDArray[np.float64]] = []
-        holes: list[bool] = []
-        for contour in layer.contours:
-            points = np.asarray(contour.points, dtype=np.float64).reshape(-1, 2)
-            if not contour.closed or len(points) < 3:
+    ordered = sorted(result.layers, key=lambda layer: float(layer.z))
+    closed = [
+        (position, np.asarray(contour.points, dtype=np.float64).reshape(-1, 2), contour.hole)
+        for position, layer in enumerate(ordered)
+        for contour in layer.contours
+        if contour.closed and len(contour.points) >= 3
+    ]
+    rings: list[list[NDArray[np.float64]]] = [[] for _ in ordered]
+    holes: list[list[bool]] = [[] for _ in ordered]
+    areas: list[list[float]] = [[] for _ in ordered]
+    if closed:
+        sizes = np.array([len(points) for _, points, _ in closed])
+        area, span = _areas_and_spans(np.concatenate([points for _, points, _ in closed]), sizes)
+        printed = np.abs(area) > _FLAT * span * span  # a flat ring is no area a printer holds
+        for (position, points, hole), ring_area, keep in zip(closed, area, printed, strict=True):
+            if not keep:
                 continue
-            area = signed_area(points)
-            span = float(np.ptp(points, axis=0).max())
-            if not abs(area) > _FLAT * span * span:  # no area a printer could hold
-                continue
-            hole = bool(contour.hole)
-            if (area < 0.0) != hole:  # outer clockwise, or hole counter-clockwise
-                points = points[::-1]
-            rings.append(np.ascontiguousarray(points))
-            holes.append(hole)
-        z = float(layer.z)
-        layers.append(PrintLayer(int(layer.index), z, z + half, tuple(rings), tuple(holes)))
-    return tuple(layers)
+            hole = bool(hole)
+            if (ring_area < 0.0) != hole:  # outer clockwise, or hole counter-clockwise
+                points, ring_area = points[::-1], -ring_area
+            rings[position].append(np.ascontiguousarray(points))
+            holes[position].append(hole)
+            areas[position].append(float(ring_area))
+    return tuple(
+        PrintLayer(
+            int(layer.index),
+            float(layer.z),
+            float(layer.z) + half,
+            tuple(rings[position]),
+            tuple(holes[position]),
+            tuple(areas[position]),
+        )
+        for position, layer in enumerate(ordered)
+    )
+
+
+def _areas_and_spans(
+    points: NDArray[np.float64], sizes: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Shoelace area (as `signed_area`) and largest extent of each ring, all rings at once.
+
+    ``points`` holds the rings one after another, ``sizes`` their lengths (each >= 3).
+    """
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    local = points - np.repeat(points[starts], sizes, axis=0)  # about each ring's first point
+    x, y = local[:, 0], local[:, 1]
+    cross = np.zeros(len(points))
+    cross[:-1] = x[:-1] * y[1:] - x[1:] * y[:-1]
+    cross[starts[1:] - 1] = 0.0  # no edge from one ring to the next (the closing edge is 0)
+    area = 0.5 * np.add.reduceat(cross, starts)
+    span = np.maximum(
+        np.maximum.reduceat(points[:, 0], starts) - np.minimum.reduceat(points[:, 0], starts),
+        np.maximum.reduceat(points[:, 1], starts) - np.minimum.reduceat(points[:, 1], starts),
+    )
+    return area, span
 
 
 def signed_area(ring: NDArray[np.float64]) -> float:

@@ -11,6 +11,7 @@ import io
 import zipfile
 
 import numpy as np
+import orjson
 
 from slicer_core.export.printable import (
     PrintLayer,
@@ -71,57 +72,66 @@ def threemf_bytes(result: SliceResult) -> bytes:
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as package:
         for name, text in (
-            ("[Content_Types].xml", _CONTENT_TYPES),
-            ("_rels/.rels", _RELS),
+            ("[Content_Types].xml", _CONTENT_TYPES.encode()),
+            ("_rels/.rels", _RELS.encode()),
             (MODEL_PATH, model_xml(result)),
         ):
             info = zipfile.ZipInfo(name, _ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED
-            package.writestr(info, text.encode(), compresslevel=1)
+            package.writestr(info, text, compresslevel=1)
     return buffer.getvalue()
 
 
-def model_xml(result: SliceResult) -> str:
+def model_xml(result: SliceResult) -> bytes:
     """The 3MF model part (``3D/3dmodel.model``) of `threemf_bytes`."""
     layers = printable_layers(result)
     scale = millimetres_per_unit(result)
     places = decimals(layers, significant=9)  # lib3mf keeps float32: 9 digits are plenty
     half = float(result.parameters.layer_thickness) / 2.0
     bottom = (layers[0].z - half) * scale if layers else 0.0
-    parts = [
-        '<?xml version="1.0" encoding="UTF-8"?>\n',
+    head = (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<model xmlns="{CORE}" xmlns:s="{SLICE}" unit="millimeter" xml:lang="en-US" '
-        'requiredextensions="s">\n',
-        '<metadata name="Application">slicer</metadata>\n<resources>\n',
-        f'<s:slicestack id="1" zbottom="{number(bottom, places)}">\n',
-    ]
-    parts.extend(_slice(layer, scale, places) for layer in layers)
-    parts.append("</s:slicestack>\n")
-    parts.append(
+        'requiredextensions="s">\n'
+        '<metadata name="Application">slicer</metadata>\n<resources>\n'
+        f'<s:slicestack id="1" zbottom="{number(bottom, places)}">\n'
+    )
+    tail = (
+        "</s:slicestack>\n"
         '<object id="2" type="model" name="slicer result" s:slicestackid="1" '
         f's:meshresolution="lowres">\n{_box_mesh(layers, bottom, scale, places)}</object>\n'
+        '</resources>\n<build><item objectid="2"/></build>\n</model>\n'
     )
-    parts.append('</resources>\n<build><item objectid="2"/></build>\n</model>\n')
-    return "".join(parts)
+    slices = [_slice(layer, scale, places) for layer in layers]
+    return b"".join([head.encode(), *slices, tail.encode()])
 
 
-def _slice(layer: PrintLayer, scale: float, places: int) -> str:
-    """One ``<s:slice>``: every ring's vertices once, each polygon closing on its start."""
-    top = f'<s:slice ztop="{number(layer.top * scale, places)}"'
+def _slice(layer: PrintLayer, scale: float, places: int) -> bytes:
+    """One ``<s:slice>``: every ring's vertices once, each polygon closing on its start.
+
+    The numbers are written by orjson (shortest round trip of each value rounded to
+    ``places`` decimals) and spliced into the markup by byte replacement: neither a
+    number nor orjson's array text holds ``"``, ``<`` or ``>``, and a comma only
+    between values.
+    """
+    top = f'<s:slice ztop="{number(layer.top * scale, places)}"'.encode()
     if not layer.rings:
-        return top + "/>\n"
-    points = np.concatenate(layer.rings) * scale
-    vertex = f'<s:vertex x="%.{places}f" y="%.{places}f"/>'
-    parts = [top, ">\n<s:vertices>", (vertex * len(points)) % tuple(points.ravel().tolist())]
-    parts.append("</s:vertices>\n")
+        return top + b"/>\n"
+    points = np.round(np.concatenate(layer.rings) * scale, places) + 0.0  # no -0
+    pairs = orjson.dumps(points, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]  # x,y],[x,y
+    vertices = pairs.replace(b"],[", b'"/><s:vertex x="').replace(b",", b'" y="')
+    parts = [top, b'>\n<s:vertices><s:vertex x="', vertices, b'"/></s:vertices>\n']
     start = 0
     for ring in layer.rings:
-        following = [*range(start + 1, start + len(ring)), start]
-        segments = '<s:segment v2="%d"/>' * len(ring) % tuple(following)
-        parts.append(f'<s:polygon startv="{start}">{segments}</s:polygon>\n')
+        following = np.arange(start + 1, start + len(ring) + 1)
+        following[-1] = start
+        indices = orjson.dumps(following, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1]
+        parts.append(b'<s:polygon startv="%d"><s:segment v2="' % start)
+        parts.append(indices.replace(b",", b'"/><s:segment v2="'))
+        parts.append(b'"/></s:polygon>\n')
         start += len(ring)
-    parts.append("</s:slice>\n")
-    return "".join(parts)
+    parts.append(b"</s:slice>\n")
+    return b"".join(parts)
 
 
 def _box_mesh(layers: tuple[PrintLayer, ...], bottom: float, scale: float, places: int) -> str:

@@ -37,9 +37,14 @@ UNITS = {
     "gymball.xyz": "m",
     "featuretype.stl": "in",
 }
-#: Sections under this many pixels are held to the sampling bound (half a pixel along the
-#: outline) instead of 1% (teapot.obj is 6 mm wide at true size: its top layers are tiny).
-SMALL = 2000
+#: Pixels the smallest layer's sections span in the masks checked. A 1-bit mask sampled at
+#: pixel centres errs by up to half a pixel along the outline (a few pixels in all, in
+#: practice), so it holds a section's area to 1% only when the section spans enough pixels:
+#: at the default 0.05 mm the top layer of teapot.obj (6 mm wide at true size; 0.115 mm2)
+#: is 46 pixels, one pixel 2.2% of it. The masks are checked at the pixel size at which
+#: every layer spans this many (the default where that is already so; 0.0076 mm for the
+#: teapot), and every layer is held to 1%.
+RESOLVED = 2000
 BUDGET = 16_000_000  # pixels a mask at most in this test: lidar's 3.4 km at 0.05 mm is not
 
 
@@ -76,16 +81,16 @@ def test_cli_3mf_and_masks_hold_every_closed_section_and_no_open_curve(
     box = bounds(printed)
     if box is None:
         return
+    shapes = [region(list(layer.rings)) for layer in printed]
     width, height = box[1] - box[0]
-    pixel_size = max(DEFAULT_PIXEL_SIZE, float(np.sqrt(width * height / BUDGET)))
+    budget = float(np.sqrt(width * height / BUDGET))  # the finest pixel the budget allows
+    smallest = min(shape.area for shape in shapes if shape.area > 0)
+    pixel_size = max(min(DEFAULT_PIXEL_SIZE, float(np.sqrt(smallest / RESOLVED))), budget)
+    spans = smallest / pixel_size**2
+    assert spans > 0.999 * RESOLVED, f"{file}: its smallest section is only {spans:.0f} pixels"
     with zipfile.ZipFile(io.BytesIO(png_zip_bytes(result, pixel_size=pixel_size))) as package:
         manifest = json.loads(package.read("manifest.json"))
-        for entry, layer in zip(manifest["layers"], printed, strict=True):
+        for entry, shape in zip(manifest["layers"], shapes, strict=True):
             image = np.asarray(Image.open(io.BytesIO(package.read(entry["file"]))))
-            shape = region(list(layer.rings))
             filled = image.sum() * pixel_size**2
-            if shape.area >= SMALL * pixel_size**2:
-                assert abs(filled - shape.area) <= 0.01 * shape.area, (file, entry["file"])
-            else:  # a few pixels: sampling at pixel centres errs by at most half a pixel a side
-                bound = shape.length * pixel_size / 2
-                assert abs(filled - shape.area) <= bound, (file, entry["file"], shape.area)
+            assert abs(filled - shape.area) <= 0.01 * shape.area, (file, entry["file"], pixel_size)
