@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
 from slicer_core.export.printable import (
@@ -62,21 +63,33 @@ def cli_text(result: SliceResult, *, date: dt.date | None = None) -> str:
         "$$HEADEREND",
         "$$GEOMETRYSTART",
     ]
-    directions, counts, coordinates = _polylines(layers)
-    pair = f",%.{places}f,%.{places}f"  # fixed point: CLI readers expect no exponent
+    directions, counts, coordinates = _polylines(layers, places)
     written = 0
     polyline = 0
     for layer in layers:
         lines.append(f"$$LAYER/{number(layer.top, places)}")
         for _ in layer.rings:
             count = counts[polyline]
-            values = tuple(coordinates[2 * written : 2 * (written + count)])
-            head = f"$$POLYLINE/{PART_ID},{directions[polyline]},{count}"
-            lines.append(head + (pair * count) % values)
+            values = coordinates[2 * written : 2 * (written + count)]
+            head = f"$$POLYLINE/{PART_ID},{directions[polyline]},{count},"
+            lines.append(head + _fixed_point(values, places))
             written += count
             polyline += 1
     lines.append("$$GEOMETRYEND")
     return "\n".join(lines) + "\n"
+
+
+def _fixed_point(values: NDArray[np.float64], places: int) -> str:
+    """``values`` as ``v1,v2,...`` in fixed point, at most ``places`` decimals.
+
+    orjson writes each value rounded to ``places`` decimals (its shortest round trip);
+    where that takes an exponent (tiny or huge values), ``%f`` writes them instead:
+    CLI readers expect none.
+    """
+    text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].decode("ascii")
+    if "e" in text:
+        return ",".join([f"%.{places}f"] * len(values)) % tuple(values.tolist())
+    return text
 
 
 def _dimension(layers: tuple[PrintLayer, ...], result: SliceResult, places: int) -> str:
@@ -91,15 +104,17 @@ def _dimension(layers: tuple[PrintLayer, ...], result: SliceResult, places: int)
     return ",".join(number(float(value), places) for value in values)
 
 
-def _polylines(layers: tuple[PrintLayer, ...]) -> tuple[list[int], list[int], list[float]]:
-    """Direction code and point count of every ring, and all coordinates flat.
+def _polylines(
+    layers: tuple[PrintLayer, ...], places: int
+) -> tuple[list[int], list[int], NDArray[np.float64]]:
+    """Direction code and point count of every ring, and all coordinates flat, rounded.
 
     The rings are already oriented (`printable_layers`); each repeats its first point.
     Vectorised over all rings at once, so that results with many small rings stay fast.
     """
     rings = [ring for layer in layers for ring in layer.rings]
     if not rings:
-        return [], [], []
+        return [], [], np.zeros(0)
     holes = np.array([hole for layer in layers for hole in layer.holes])
     sizes = np.array([len(ring) for ring in rings])
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -109,4 +124,5 @@ def _polylines(layers: tuple[PrintLayer, ...]) -> tuple[list[int], list[int], li
     step = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
     ordered = points[starts[owner] + step % sizes[owner]]
     directions = np.where(holes, DIR_HOLE, DIR_OUTER)
-    return directions.tolist(), counts.tolist(), ordered.ravel().tolist()
+    coordinates = np.round(ordered.ravel(), places) + 0.0  # no -0
+    return directions.tolist(), counts.tolist(), coordinates

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
 import numpy as np
+import orjson
+from numpy.typing import NDArray
 
 from slicer_core.errors import ParameterError
 from slicer_core.export.printable import (
@@ -291,11 +293,19 @@ def svg_print(result: SliceResult) -> str:
         z, top = number(layer.z * scale, places), number(layer.top * scale, places)
         parts.append(f'<g class="layer" id="layer-{layer.index}" data-z="{z}" data-z-top="{top}">')
         if layer.rings:
-            rings = []
-            for ring in layer.rings:
-                xy = np.column_stack([ring[:, 0], -ring[:, 1]]) * scale + 0.0  # no -0
-                rings.append(("M" + f"%.{places}f,%.{places}f " * len(xy)) % tuple(xy.ravel()))
-            parts.append(f'<path fill-rule="evenodd" fill="black" d="{"Z ".join(rings)}Z"/>')
+            rings = [_path_data(ring * [scale, -scale], places) for ring in layer.rings]
+            parts.append(f'<path fill-rule="evenodd" fill="black" d="{" ".join(rings)}"/>')
         parts.append("</g>")
     parts.append("</svg>")
     return "\n".join(parts) + "\n"
+
+
+def _path_data(ring: NDArray[np.float64], places: int) -> str:
+    """``Mx,y x,y ... Z`` of a closed ring, at most ``places`` decimals.
+
+    orjson writes the values rounded to ``places`` decimals (shortest round trip; SVG path
+    numbers may take an exponent) and the pairs are spliced by replacing its brackets.
+    """
+    xy = np.round(ring, places) + 0.0  # no -0
+    pairs = orjson.dumps(xy, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]  # x,y],[x,y
+    return "M" + pairs.replace(b"],[", b" ").decode("ascii") + "Z"
