@@ -5,13 +5,18 @@ synthetic torus) once, or reads a result JSON saved by an earlier run (``--resul
 times each entry of the export table and the service's gzip of the JSON, best of
 ``--repeat`` runs, and prints the machine and its load. Run from the repository root::
 
-    nice .venv/bin/python -m tests.benchmarks.bench_exports [--result saved.json]
+    nice .venv/bin/python -m tests.benchmarks.bench_exports [--result saved.json] [--cli-run]
 
 Target (issue 10): every export <= 0.5 s. On a shared machine the load changes every
 wall-clock figure, so each export is also given in CPU seconds of this process (every
 export runs on one thread: on an idle core its wall-clock time) and as a multiple of a
 baseline timed in the same run (the JSON gzipped at level 1, in CPU seconds): at 54 ms
 for the baseline (load 5), 0.5 s is 9.3 times the baseline. The verdict is on CPU seconds.
+
+``--cli-run`` also times the whole CLI path (issue 10: "the whole CLI run stays within the
+speed targets of the pipeline", issue 3's <= 3 s and < 1.5 GB for 1M points / 200 layers):
+``slicer slice`` of the same samples as a binary PLY, with every printable export and
+without any (the baseline, in the same run), its wall-clock and CPU seconds and peak memory.
 """
 
 from __future__ import annotations
@@ -20,7 +25,9 @@ import argparse
 import gzip
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -30,7 +37,11 @@ if __package__ in (None, ""):  # run as a file: make ``tests`` importable
 
 from slicer_core.export import result_from_json, result_to_json
 from slicer_core.result import SliceResult
-from tests.benchmarks.bench_speed import cloud
+from tests.benchmarks.bench_speed import TARGET_BYTES, cloud, write_binary_ply
+
+#: ``slicer slice`` options of the whole CLI run: every printable export (and the JSON)
+CLI_EXPORTS = ("--svg", "out.svg", "--cli", "out.cli", "--3mf", "out.3mf", "--png-zip", "out.zip")
+CLI_TARGET_SECONDS = 3.0  # issue 3's pipeline target, which the whole CLI run must stay in
 
 TARGET_SECONDS = 0.5
 
@@ -45,6 +56,48 @@ def best_of(repeat: int, make: Callable[[], bytes]) -> tuple[float, float, int]:
         cpu = min(cpu, time.process_time() - started_cpu)
         wall = min(wall, time.perf_counter() - started)
     return wall, cpu, size
+
+
+def run(command: list[str], folder: Path) -> tuple[float, float, int]:
+    """Wall-clock and CPU seconds (user + system) and peak memory (bytes) of ``command``."""
+    started = time.perf_counter()
+    process = subprocess.Popen(command, cwd=folder, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(process.pid, 0)
+    wall = time.perf_counter() - started
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"failed: {' '.join(command)}")
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss * 1024  # KiB on Linux
+
+
+def cli_run(points: int, layers: int, seed: int, repeat: int) -> None:
+    """Print the whole CLI path's seconds and memory, with every printable export and without."""
+    slicer = Path(sys.executable).with_name("slicer")
+    with tempfile.TemporaryDirectory(prefix="slicer-bench-") as scratch:
+        folder = Path(scratch)
+        source, samples = cloud(points, seed)
+        write_binary_ply(folder / "big.ply", samples)
+        size = ["--units", "m"] if source == "horse.ply" else ["--scale", "40"]
+        plain = [str(slicer), "slice", "big.ply", "-o", "out.json", "--layers", str(layers)]
+        plain += [*size, "--quiet"]
+        print(f"whole CLI run: {points} samples of {source}, {' '.join(plain[1:])}")
+        run(plain, folder)  # warm: the numba cache, the page cache
+        rows = {"no export (baseline)": plain, "every printable export": [*plain, *CLI_EXPORTS]}
+        measured = {}
+        for name, command in rows.items():
+            wall, cpu, peak = min((run(command, folder) for _ in range(repeat)), key=lambda r: r[1])
+            measured[name] = cpu
+            print(f"  {name:24s} wall {wall:6.2f} s  CPU {cpu:6.2f} s  peak {peak / 1e6:6.0f} MB")
+        added = measured["every printable export"] - measured["no export (baseline)"]
+        print(
+            f"  the exports add {added:.2f} s CPU ({added / measured['no export (baseline)']:.0%} "
+            f"of the baseline); pipeline target <= {CLI_TARGET_SECONDS:g} s wall on 2 idle cores "
+            f"and < {TARGET_BYTES / 1e9:g} GB (the slicing runs on both cores: its CPU seconds "
+            "exceed its wall-clock ones on an idle machine)"
+        )
+        outputs = ", ".join(
+            f"{name} {(folder / name).stat().st_size / 1e6:.2f} MB" for name in CLI_EXPORTS[1::2]
+        )
+        print(f"  outputs: {outputs}")
 
 
 def sliced(points: int, layers: int, seed: int) -> SliceResult:
@@ -96,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--result", type=Path, help="a result JSON to read (written if absent)")
     parser.add_argument("--pixels", type=int, default=2000, help="long side of sized masks")
+    parser.add_argument("--cli-run", action="store_true", help="time the whole CLI path too")
     args = parser.parse_args(argv)
 
     print(f"machine: {platform.platform()} {platform.processor() or ''} cpus={os.cpu_count()}")
@@ -130,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     verdict = "met" if not missed else "MISSED"
     print(f"target <= {TARGET_SECONDS:g} s (CPU) per export: {verdict}")
+    if args.cli_run:
+        cli_run(args.points, args.layers, args.seed, args.repeat)
     print(f"load average after {os.getloadavg()}")
     return 0
 
