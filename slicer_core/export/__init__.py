@@ -1,7 +1,7 @@
 """Exports of a SliceResult: one table (`EXPORTS`) of JSON, SVG, CLI, 3MF, PNG masks, sheet.
 
 Each name is imported from its module when first used, so that writing JSON does not
-import the SVG writer (its ``xml.sax.saxutils`` pulls in urllib, http and ssl) or Pillow.
+import the other writers (the CLI's start-up time pays for what it writes only).
 """
 
 from __future__ import annotations

@@ -6,7 +6,6 @@ import math
 import operator
 import re
 from dataclasses import dataclass
-from xml.sax.saxutils import escape
 
 import numpy as np
 import orjson
@@ -254,7 +253,8 @@ def _label(value: float) -> str:
 
 def _xml_text(text: str) -> str:
     """``text`` escaped for XML, without the characters XML 1.0 cannot hold at all."""
-    return escape(_NOT_XML.sub("\ufffd", text))
+    clean = _NOT_XML.sub("\ufffd", text)  # as xml.sax.saxutils.escape, which imports urllib
+    return clean.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def svg_print(result: SliceResult) -> str:
