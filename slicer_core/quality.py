@@ -30,10 +30,7 @@ def result_warnings(parameters: ResolvedParameters, layers: Sequence[Layer]) -> 
     tuple of str
         One sentence each; empty when nothing looks doubtful.
     """
-    warnings: list[str] = []
-    size = _unit_doubt(parameters, layers)
-    if size is not None:
-        warnings.append(size)
+    warnings = _unit_doubt(parameters, layers)
     total = len(layers)
     with_points = [layer for layer in layers if layer.points or layer.contours]
     closed = [layer for layer in layers if layer.sections]
@@ -45,12 +42,7 @@ def result_warnings(parameters: ResolvedParameters, layers: Sequence[Layer]) -> 
     opened = sum(1 for layer in layers if layer.open_curves)
     if opened:
         warnings.append(f"{opened} of {total} layers have open curves (not printed as sections)")
-    invalid = sum(
-        1
-        for layer in layers
-        for contour in layer.contours
-        if contour.reason and any(word in contour.reason for word in INVALID_REASONS)
-    )
+    invalid = _crossing_rings(layers)
     if invalid:
         warnings.append(
             f"{invalid} rings were not made sections because they cross or touch another "
@@ -81,10 +73,7 @@ def mesh_warnings(
     boundary_edges : int
         Edges of the mesh not shared by exactly two faces (0: watertight).
     """
-    warnings: list[str] = []
-    size = _unit_doubt(parameters, layers)
-    if size is not None:
-        warnings.append(size)
+    warnings = _unit_doubt(parameters, layers)
     opened = sum(1 for layer in layers if layer.open_curves)
     if boundary_edges:
         warnings.append(
@@ -96,12 +85,7 @@ def mesh_warnings(
         warnings.append(
             f"{opened} of {len(layers)} layers have open curves (not printed as sections)"
         )
-    invalid = sum(
-        1
-        for layer in layers
-        for contour in layer.contours
-        if contour.reason and any(word in contour.reason for word in INVALID_REASONS)
-    )
+    invalid = _crossing_rings(layers)
     if invalid:
         warnings.append(
             f"{invalid} section rings cross or touch another ring (the mesh intersects itself"
@@ -112,12 +96,29 @@ def mesh_warnings(
     return tuple(warnings)
 
 
-def _unit_doubt(parameters: ResolvedParameters, layers: Sequence[Layer]) -> str | None:
-    """The unit warning of the part the layers outline (contours' xy, the layers' height)."""
+def _unit_doubt(parameters: ResolvedParameters, layers: Sequence[Layer]) -> list[str]:
+    """The unit warning of the part the layers outline (contours' xy, the layers' height).
+
+    Returns
+    -------
+    list of str
+        The warning alone, or empty: the start of a builder's list.
+    """
     rings = [contour.points for layer in layers for contour in layer.contours]
     if not rings:
-        return None
+        return []
     xy = np.concatenate(rings)
     height = len(layers) * parameters.layer_thickness
     extent = np.array([*(xy.max(axis=0) - xy.min(axis=0)), height])
-    return unit_warning(extent, parameters.units)
+    warning = unit_warning(extent, parameters.units)
+    return [] if warning is None else [warning]
+
+
+def _crossing_rings(layers: Sequence[Layer]) -> int:
+    """How many rings were demoted because they cross or touch (a reason in INVALID_REASONS)."""
+    return sum(
+        1
+        for layer in layers
+        for contour in layer.contours
+        if contour.reason and any(word in contour.reason for word in INVALID_REASONS)
+    )
