@@ -242,7 +242,7 @@ def _slice_layer(
 ) -> Layer:
     projected, on_edge, spacing, flat = _projected_points(band, slab, height, local, params)
     contours = layer_sections(projected, on_edge, spacing, params, support=band[:, :2])
-    contours += flat_outlines(flat, params)
+    contours += flat_outlines(flat, params, sections=contours)
     correlated = band[slab]
     return Layer(
         index, height, len(correlated), tuple(contours), _layer_error(correlated, contours)

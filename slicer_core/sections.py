@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import shapely
 from numpy.typing import NDArray
@@ -156,30 +158,52 @@ def _reach(
     return params.cluster_distance if radii is None else float(radii[members].max())
 
 
-def flat_outlines(flat: NDArray[np.float64], params: ResolvedParameters) -> tuple[Contour, ...]:
+def flat_outlines(
+    flat: NDArray[np.float64],
+    params: ResolvedParameters,
+    *,
+    sections: Sequence[Contour] = (),
+) -> tuple[Contour, ...]:
     """Outlines of a surface lying in the slab, as open contours (never sections).
 
     The paper projects such points vertically; they do not cross the plane, so they
     bound no section, but they are correlated points of the layer: each class of them
     (threshold r) is reported by its convex outline, so the accuracy metric measures
-    them against where they lie.
+    them against where they lie. An outline inside the layer's closed ``sections``
+    (the flat top of a part above the plane, within its section) is not reported:
+    the section already covers it, and an open curve there would only be drawn as a
+    stray line inside a solid.
 
     Parameters
     ----------
     flat : (f, 2) float64
     params : ResolvedParameters
+    sections : sequence of Contour
+        The layer's contours; only the closed ones are read.
     """
     if len(flat) < 3:
         return ()
     labels = classify_points(flat, cluster_distance=params.cluster_distance)
     order = np.argsort(labels, kind="stable")
+    rings = [np.asarray(c.points) for c in sections if c.closed]
     outlines = []
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
         hull = shapely.convex_hull(shapely.multipoints(flat[group]))
         if isinstance(hull, shapely.Polygon) and len(group) >= 3:
             ring = shapely.get_coordinates(hull.exterior)[:-1]
-            outlines.append(_open(ring, len(group), _FLAT))
+            if not _covered(ring, rings):
+                outlines.append(_open(ring, len(group), _FLAT))
     return tuple(outlines)
+
+
+def _covered(points: NDArray[np.float64], rings: list[NDArray[np.float64]]) -> bool:
+    """True when every point ``(m, 2)`` lies inside the region of ``rings`` (even-odd)."""
+    if not rings:
+        return False
+    depth = np.zeros(len(points), dtype=np.intp)
+    for ring in rings:
+        depth += points_in_ring(points, ring)
+    return bool(np.all(depth % 2 == 1))
 
 
 def _open_curves(

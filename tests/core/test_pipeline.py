@@ -452,6 +452,28 @@ def test_a_flat_disk_inside_one_slab_bounds_no_section() -> None:
     assert len(closed) == 1 and not closed[0].hole
     assert closed[0].area == pytest.approx(math.pi, rel=AREA_TOLERANCE)
     # The disk is either reported as a patch or, farther than one spacing from the
-    # plane and without a virtual edge, not projected at all: never a section.
+    # plane and without a virtual edge, not projected at all: never a section. Its
+    # outline lies inside the wall's section, which covers it: not reported either.
     reasons = [c.reason or "" for c in layer.contours if not c.closed]
-    assert reasons and all("patch" in r or "lying in the slab" in r for r in reasons), reasons
+    assert all("patch" in r or "lying in the slab" in r for r in reasons), reasons
+
+
+def test_regression_a_flat_face_inside_a_section_draws_no_open_curve() -> None:
+    # bunny.ply at 6 layers, layer 3: a nearly flat stretch of surface lying in the
+    # slab inside the section was outlined as a small open curve inside the solid. A
+    # flat disk floating inside the tube's section is covered by it (no contour); the
+    # same disk beside the tube is still outlined, as an open curve.
+    rng = np.random.default_rng(12)
+    wall = _cylinder(20_000, seed=12)
+    layers, index = 10, 4
+    height = (index + 0.5) / layers
+    radius, angle = 0.4 * np.sqrt(rng.uniform(0, 1, 3000)), rng.uniform(0, 2 * np.pi, 3000)
+    disk = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(3000, height + 0.03)]
+    ends = [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # keep z in [0, 1]
+    for shift, outlined in ((0.0, False), (3.0, True)):
+        cloud = np.vstack([wall, disk + np.array([shift, 0.0, 0.0]), ends])
+        layer = slice_point_cloud(cloud, SliceParameters(layers=layers)).layers[index]
+        closed = [c for c in layer.contours if c.closed]
+        assert len(closed) == 1 and closed[0].area == pytest.approx(math.pi, rel=AREA_TOLERANCE)
+        reasons = [c.reason or "" for c in layer.contours if not c.closed]
+        assert any("lying in the slab" in r for r in reasons) == outlined, reasons
