@@ -104,13 +104,24 @@ def slab_bounds(
     starts, stops : (L,) intp
         Slab ``i`` is ``sorted_z[starts[i]:stops[i]]``.
     """
+    scale = float(np.abs(sorted_z[[0, -1]]).max()) if len(sorted_z) else 0.0
+    lower, upper = slab_faces(heights, half_thickness, scale)
+    starts = np.searchsorted(sorted_z, lower, side="left")
+    stops = np.searchsorted(sorted_z, upper, side="right")
+    return starts, stops
+
+
+def slab_faces(
+    heights: NDArray[np.float64], half_thickness: float, scale: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The lower and upper faces ``(L,)`` of the slabs of :func:`slab_bounds`.
+
+    ``scale`` is the largest magnitude of the lowest and highest height of the cloud.
+    """
     # A face computed as h -/+ t/2 can round just inside the lowest or highest point
     # (z_min + 0.5 t - 0.5 t != z_min in floating point): widen by a few ulps.
-    scale = float(np.abs(sorted_z[[0, -1]]).max()) if len(sorted_z) else 0.0
     slack = 8 * np.finfo(np.float64).eps * max(scale, half_thickness)
-    starts = np.searchsorted(sorted_z, heights - half_thickness - slack, side="left")
-    stops = np.searchsorted(sorted_z, heights + half_thickness + slack, side="right")
-    return starts, stops
+    return heights - half_thickness - slack, heights + half_thickness + slack
 
 
 def height_order(z: NDArray[np.float64]) -> NDArray[np.intp]:

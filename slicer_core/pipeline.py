@@ -5,22 +5,35 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from slicer_core._knn_kernel import knn_distances
 from slicer_core.accuracy import contour_segments, distances_to_segments
 from slicer_core.auto import SPARSE_QUANTILE, resolve_parameters
+from slicer_core.bands import (
+    NEIGHBORS,
+    SAMPLE,
+    WINDOW_ROWS,
+    Rows,
+    SpacingScale,
+    sample_rows,
+    sorted_bounds,
+    spacing_scale,
+    windowed_knn,
+    windows,
+)
 from slicer_core.errors import ParameterError, PointCloudError
-from slicer_core.layers import height_order, plan_heights, slab_bounds
+from slicer_core.layers import height_order, plan_heights, slab_bounds, slab_faces
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.placement import place
 from slicer_core.projection import group_max, merge_groups, project_points
 from slicer_core.quality import result_warnings
 from slicer_core.result import Contour, Layer, LayerError, SliceMetrics, SliceResult
 from slicer_core.sections import flat_outlines, layer_sections
-from slicer_core.spacing import point_spacing, spacing_profile
+from slicer_core.spacing import DEFAULT_SAMPLE, point_spacing, spacing_profile
 
 Progress = Callable[[int, int], None]
 
@@ -89,11 +102,12 @@ class SlicePlan:
 
     Attributes
     ----------
-    cloud : (n, 3) float64
+    cloud : (n, 3) float64 or Rows
         The points placed (millimetres, build direction +z, on the bed unless
-        ``z_origin="source"``; see ``slicer_core.placement``), sorted by z.
+        ``z_origin="source"``; see ``slicer_core.placement``), sorted by z: an array,
+        or rows read window by window (:func:`plan_rows`).
     local : (n,) float64 or None
-        Each point's local spacing (automatic r only).
+        Each point's local spacing (automatic r with an array cloud only).
     heights : (L,) float64
     starts, stops : (L,) intp
         Slab ``i`` (its correlated points) is ``cloud[starts[i]:stops[i]]``.
@@ -101,9 +115,12 @@ class SlicePlan:
         The points section ``i`` is taken from, ``cloud[band_starts[i]:band_stops[i]]``:
         the slab, widened to ``resolved.section_band`` where the layers are thin.
     resolved : ResolvedParameters
+    profile : SpacingScale or None
+        With a `Rows` cloud and automatic r: turns the neighbour distances of a
+        window's points into their local spacing (``local`` is then None).
     """
 
-    cloud: NDArray[np.float64]
+    cloud: NDArray[np.float64] | Rows
     local: NDArray[np.float64] | None
     heights: NDArray[np.float64]
     starts: NDArray[np.intp]
@@ -111,6 +128,7 @@ class SlicePlan:
     band_starts: NDArray[np.intp]
     band_stops: NDArray[np.intp]
     resolved: ResolvedParameters
+    profile: SpacingScale | None = None
 
     @property
     def layers(self) -> int:
@@ -118,12 +136,16 @@ class SlicePlan:
         return len(self.heights)
 
 
-def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> SlicePlan:
+def plan_slice(
+    points: NDArray[np.float64], parameters: SliceParameters, *, sample: int = SAMPLE
+) -> SlicePlan:
     """Validate, place (units, scale, rotation, bed), sort by height, plan the layers and
     resolve the parameters.
 
-    Raises as :func:`slice_point_cloud` does. Slicing the plan's layers in any ranges
-    (:func:`slice_layers`) and assembling them gives exactly ``slice_point_cloud``.
+    ``sample``: the spacing rules read at most this many points' neighbours (see
+    :func:`plan_rows`). Raises as :func:`slice_point_cloud` does. Slicing the plan's
+    layers in any ranges (:func:`slice_layers`) and assembling them gives exactly
+    ``slice_point_cloud``.
     """
     placement, cloud = place(
         _validated(points),
@@ -134,6 +156,13 @@ def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> Slic
     )
     order = height_order(cloud[:, 2])
     cloud = np.take(cloud, order, axis=0)  # (3x faster than cloud[order] for rows)
+    return _plan_sorted(cloud, parameters, float(placement.offset[2]), sample)
+
+
+def _plan_sorted(
+    cloud: NDArray[np.float64], parameters: SliceParameters, z_offset: float, sample: int
+) -> SlicePlan:
+    """The plan of a placed cloud ``(n, 3)`` sorted by z."""
     z = cloud[:, 2]
     heights, thickness = plan_heights(
         float(z[0]),
@@ -145,22 +174,118 @@ def plan_slice(points: NDArray[np.float64], parameters: SliceParameters) -> Slic
     # Automatic r follows the local density (see classify_points).
     local: NDArray[np.float64] | None
     if parameters.cluster_distance is None:
-        spacing, local = spacing_profile(cloud)
+        spacing, local, sparse = _local_spacing(cloud, sample)
     else:
-        spacing, local = point_spacing(cloud), None
-    sparse = None if local is None else float(np.quantile(local, SPARSE_QUANTILE))
+        spacing, local, sparse = point_spacing(cloud), None, None
     resolved = resolve_parameters(
         parameters,
         point_spacing=spacing,
         layer_thickness=thickness,
         sparse_spacing=sparse,
-        z_offset=float(placement.offset[2]),
+        z_offset=z_offset,
     )
     starts, stops = slab_bounds(z, heights, thickness / 2)
     band_starts, band_stops = starts, stops
     if resolved.section_band > thickness:
         band_starts, band_stops = slab_bounds(z, heights, resolved.section_band / 2)
     return SlicePlan(cloud, local, heights, starts, stops, band_starts, band_stops, resolved)
+
+
+def _local_spacing(
+    cloud: NDArray[np.float64], sample: int
+) -> tuple[float, NDArray[np.float64], float]:
+    """The spacing, each point's local spacing and the sparse spacing of a sorted cloud.
+
+    Up to ``sample`` points: ``spacing_profile`` over every point. A bigger cloud
+    reads the cloud-wide figures off the spread sample of ``bands.sample_rows`` (as
+    :func:`plan_rows` does, so both give the same plan).
+    """
+    if len(cloud) > sample:
+        distances = knn_distances(cloud, NEIGHBORS)
+        profile = spacing_scale(distances[sample_rows(len(cloud), sample)])
+        if profile is not None:
+            return profile.spacing, profile.local(distances[:, -1]), profile.sparse
+    spacing, local = spacing_profile(cloud)
+    return spacing, local, float(np.quantile(local, SPARSE_QUANTILE))
+
+
+def plan_rows(
+    rows: Rows, parameters: SliceParameters, *, z_offset: float, sample: int = SAMPLE
+) -> SlicePlan:
+    """The plan of placed rows sorted by z, read window by window (bounded memory).
+
+    The same plan as :func:`plan_slice` gives for those points, but for its cloud: the
+    rows themselves (each window's points and local spacing are read when it is
+    sliced, see :func:`slice_layers`). A cloud mostly of repeated points is
+    deduplicated in memory (its sample says nothing of the spacing).
+
+    Parameters
+    ----------
+    rows : Rows
+        Placed as ``parameters`` asks (``slicer_core.placement``), sorted by z.
+    parameters : SliceParameters
+    z_offset : float
+        What the placement added to the heights.
+    sample : int
+        The cloud-wide spacing figures are read off the neighbours of at most this
+        many points (``bands.sample_rows``), so the plan never holds the whole cloud.
+
+    Raises
+    ------
+    PointCloudError
+        Fewer than two points.
+    ParameterError
+        A plan beyond ``parameters.max_layers``.
+    """
+    n = len(rows)
+    if n < 2:
+        raise PointCloudError(f"slicing needs at least two points, got {n}")
+    z_first, z_last = float(rows.rows(0, 1)[0, 2]), float(rows.rows(n - 1, n)[0, 2])
+    heights, thickness = plan_heights(
+        z_first,
+        z_last,
+        layers=parameters.layers,
+        layer_thickness=parameters.layer_thickness,
+        max_layers=parameters.max_layers,
+    )
+    profile: SpacingScale | None = None
+    if parameters.cluster_distance is None:
+        queries = sample_rows(n, sample)
+        profile = spacing_scale(windowed_knn(rows, min(NEIGHBORS, n - 1), queries))
+        spacing, sparse = (None, None) if profile is None else (profile.spacing, profile.sparse)
+    else:
+        spacing, sparse = _rows_point_spacing(rows), None
+    if spacing is None:
+        return _plan_sorted(rows.rows(0, n), parameters, z_offset, sample)
+    resolved = resolve_parameters(
+        parameters,
+        point_spacing=spacing,
+        layer_thickness=thickness,
+        sparse_spacing=sparse,
+        z_offset=z_offset,
+    )
+    scale = max(abs(z_first), abs(z_last))
+    starts, stops = sorted_bounds(rows, *slab_faces(heights, thickness / 2, scale))
+    band_starts, band_stops = starts, stops
+    if resolved.section_band > thickness:
+        faces = slab_faces(heights, resolved.section_band / 2, scale)
+        band_starts, band_stops = sorted_bounds(rows, *faces)
+    return SlicePlan(rows, None, heights, starts, stops, band_starts, band_stops, resolved, profile)
+
+
+def _rows_point_spacing(rows: Rows) -> float | None:
+    """``point_spacing`` of the rows, window by window; None for a cloud mostly of
+    repeated points (``point_spacing`` deduplicates it)."""
+    n = len(rows)
+    if n <= 2 * DEFAULT_SAMPLE:
+        return point_spacing(rows.rows(0, n))
+    queries = np.sort(np.random.default_rng(0).choice(n, size=DEFAULT_SAMPLE, replace=False))
+    distances = windowed_knn(rows, 2, queries)
+    positive = np.where(distances[:, 0] > 0, distances[:, 0], distances[:, 1])
+    positive = positive[np.isfinite(positive) & (positive > 0)]
+    if len(positive) < len(distances) / 2:
+        return None
+    return float(np.median(positive))
 
 
 def slice_layers(
@@ -170,6 +295,7 @@ def slice_layers(
     *,
     progress: Callable[[int], None] | None = None,
     threads: int | None = None,
+    window: int = WINDOW_ROWS,
 ) -> list[Layer]:
     """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one, in order.
 
@@ -177,7 +303,51 @@ def slice_layers(
     on ``threads`` threads (default: the CPU count, at most ``MAX_THREADS``); the
     result does not depend on the number. An exception from ``progress`` stops the
     slice (layers not started are dropped) and propagates.
+
+    A plan of `Rows` is sliced in windows of consecutive layers whose bands span at
+    most ``window`` rows: only a window's points (and their local spacing) are held
+    at a time.
     """
+    if isinstance(plan.cloud, np.ndarray):
+        return _slice_range(plan, first, stop, progress, threads)
+    layers: list[Layer] = []
+    for a, b in windows(plan.band_starts, plan.band_stops, first, stop, window=window):
+        layers += _slice_range(_window_plan(plan, a, b), a, b, progress, threads)
+    return layers
+
+
+def _window_plan(plan: SlicePlan, first: int, stop: int) -> SlicePlan:
+    """The plan of layers ``first .. stop - 1`` of a `Rows` plan, their points in memory."""
+    rows = plan.cloud
+    assert not isinstance(rows, np.ndarray)
+    begin, end = int(plan.band_starts[first]), int(plan.band_stops[stop - 1])
+    cloud = rows.rows(begin, end)
+    local = None
+    if plan.profile is not None and end > begin:
+        queries = np.arange(begin, end, dtype=np.intp)
+        k = min(NEIGHBORS, len(rows) - 1)
+        local = plan.profile.local(windowed_knn(rows, k, queries, window=end - begin)[:, -1])
+    elif plan.profile is not None:
+        local = np.zeros(0)
+    return replace(
+        plan,
+        cloud=cloud,
+        local=local,
+        starts=plan.starts - begin,
+        stops=plan.stops - begin,
+        band_starts=plan.band_starts - begin,
+        band_stops=plan.band_stops - begin,
+        profile=None,
+    )
+
+
+def _slice_range(
+    plan: SlicePlan,
+    first: int,
+    stop: int,
+    progress: Callable[[int], None] | None,
+    threads: int | None,
+) -> list[Layer]:
     count = max(1, min(threads or os.cpu_count() or 1, MAX_THREADS, stop - first))
     pool = ThreadPoolExecutor(count, thread_name_prefix="slicer-layer") if count > 1 else None
     try:
@@ -199,6 +369,7 @@ def slice_layers(
 
 def _plan_layer(plan: SlicePlan, index: int) -> Layer:
     begin, end = int(plan.band_starts[index]), int(plan.band_stops[index])
+    assert isinstance(plan.cloud, np.ndarray)
     # np.asarray: the plan's arrays may be memory-mapped (a split job's saved plan).
     band = np.asarray(plan.cloud[begin:end])
     local = None if plan.local is None else np.asarray(plan.local[begin:end])
@@ -331,6 +502,7 @@ __all__ = [
     "Progress",
     "SlicePlan",
     "assemble",
+    "plan_rows",
     "plan_slice",
     "slice_layers",
     "slice_point_cloud",

@@ -23,6 +23,9 @@ from slicer_core.parameters import SliceParameters
 _BAR_WIDTH = 30
 _MAX_WARNINGS = 5  # warnings printed on stderr; the result JSON holds them all
 _PLAIN_STEPS = 4  # without a terminal, print the bar at 0, 25, 50, 75 and 100 %
+# A point cloud file at least this big is sliced band by band from a sorted store on
+# disk (bounded memory; the same result as in memory).
+BANDED_BYTES = 64_000_000
 
 
 def add_parser(sub: Any) -> None:
@@ -74,21 +77,26 @@ def run(args: argparse.Namespace) -> int:
     _check_outputs(args)
     stderr: TextIO = sys.stderr
 
-    started = time.perf_counter()
-    loaded = load_input(args.file, format=args.format, as_points=parameters.as_points)
-    read_seconds = time.perf_counter() - started
+    if _banded(args, parameters):
+        result, source, read_seconds, slice_seconds = _slice_banded(args, parameters, stderr)
+    else:
+        started = time.perf_counter()
+        loaded = load_input(args.file, format=args.format, as_points=parameters.as_points)
+        read_seconds = time.perf_counter() - started
 
-    warm_if_cold(stderr, quiet=args.quiet)
-    bar = ProgressBar(stderr, enabled=not args.quiet)
-    started = time.perf_counter()
-    try:
-        result = slice_input(loaded, parameters, progress=bar)
-    finally:
-        bar.close()
-    slice_seconds = time.perf_counter() - started
+        warm_if_cold(stderr, quiet=args.quiet)
+        bar = ProgressBar(stderr, enabled=not args.quiet)
+        started = time.perf_counter()
+        try:
+            result = slice_input(loaded, parameters, progress=bar)
+        finally:
+            bar.close()
+        slice_seconds = time.perf_counter() - started
+        source = source_of(loaded)
+        del loaded  # the exports need the result only
 
     seconds = {"read": read_seconds, "slice": slice_seconds}
-    options = ExportOptions(source=source_of(loaded), seconds=seconds, pixel_size=args.pixel_size)
+    options = ExportOptions(source=source, seconds=seconds, pixel_size=args.pixel_size)
     written, failures = _write_exports(args, result, options)
 
     if not args.quiet:
@@ -104,6 +112,49 @@ def run(args: argparse.Namespace) -> int:
     for flag, message in failures:  # the other files are written: one line each, exit 1
         print(f"slicer: error: {flag}: {message}", file=stderr)
     return 1 if failures else 0
+
+
+def _banded(args: argparse.Namespace, parameters: SliceParameters) -> bool:
+    """Whether to slice band by band from a sorted store on disk: a point cloud file of
+    at least ``BANDED_BYTES`` (a mesh is sliced whole; a smaller cloud in memory)."""
+    from slicer_core.io import input_kind
+
+    try:
+        size = os.stat(args.file).st_size
+    except OSError:
+        return False  # the reader reports it
+    if size < BANDED_BYTES:
+        return False
+    kind = input_kind(args.file, format=args.format, as_points=parameters.as_points)
+    return kind == "points"
+
+
+def _slice_banded(
+    args: argparse.Namespace, parameters: SliceParameters, stderr: TextIO
+) -> tuple[Any, dict[str, Any], float, float]:
+    """Slice a big cloud band by band: (result, source, read seconds, slice seconds).
+
+    "read" is the streaming of the file into the sorted store (in a temporary folder,
+    removed afterwards); "slice" the plan and the layers.
+    """
+    from slicer_core.io.banded import slice_store, store_cloud
+    from slicer_core.io.store import scratch_folder
+    from slicer_core.io.stream import open_stream
+
+    with scratch_folder() as folder:
+        started = time.perf_counter()
+        with open_stream(args.file, format=args.format) as stream:
+            store, z_offset = store_cloud(stream, parameters, folder)
+            source = stream.source()
+        read_seconds = time.perf_counter() - started
+        warm_if_cold(stderr, quiet=args.quiet)
+        bar = ProgressBar(stderr, enabled=not args.quiet)
+        started = time.perf_counter()
+        try:
+            result = slice_store(store, parameters, z_offset=z_offset, progress=bar)
+        finally:
+            bar.close()
+        return result, source, read_seconds, time.perf_counter() - started
 
 
 def _add_export_options(parser: argparse.ArgumentParser) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -153,6 +154,19 @@ def _skip_binary(source: Source, offset: int, element: _Element, order: str) -> 
 def _read_binary(
     source: Source, header: _Header, index: int, columns: list[int]
 ) -> NDArray[np.float64]:
+    count, fill = _binary_rows(source, header, index, columns)
+    points = np.empty((count, 3), dtype=np.float64)
+    for start in range(0, count, _CHUNK_ROWS):
+        fill(start, min(start + _CHUNK_ROWS, count), points[start : start + _CHUNK_ROWS])
+    return points
+
+
+def _binary_rows(
+    source: Source, header: _Header, index: int, columns: list[int]
+) -> tuple[int, Callable[[int, int, NDArray[np.float64]], None]]:
+    """The vertex count and ``fill(start, stop, out)``, which converts vertices
+    ``start .. stop - 1`` into ``out`` ``(stop - start, 3)`` float64 and releases their
+    mapped pages."""
     offset = header.body
     for element in header.elements[:index]:
         offset = _skip_binary(source, offset, element, header.encoding)
@@ -169,7 +183,7 @@ def _read_binary(
             f" bytes) but only {available} bytes follow it"
         )
     if vertex.count == 0:
-        return np.empty((0, 3))
+        return 0, lambda start, stop, out: None
     kinds = [np.dtype(header.encoding + prop.type) for prop in vertex.properties]
     starts = np.concatenate([[0], np.cumsum([kind.itemsize for kind in kinds])])
     kind, first = kinds[columns[0]], int(starts[columns[0]])
@@ -187,16 +201,39 @@ def _read_binary(
         if adjacent
         else None
     )
-    points = np.empty((vertex.count, 3), dtype=np.float64)
-    for start in range(0, vertex.count, _CHUNK_ROWS):  # chunks: mapped pages are released
-        stop = min(start + _CHUNK_ROWS, vertex.count)
+
+    def fill(start: int, stop: int, out: NDArray[np.float64]) -> None:
         if xyz is not None:
-            points[start:stop] = xyz[start:stop]
+            out[:] = xyz[start:stop]
         else:
             for axis, column in enumerate(columns):
-                points[start:stop, axis] = rows[f"p{column}"][start:stop]
+                out[:, axis] = rows[f"p{column}"][start:stop]
         source.release(offset + start * dtype.itemsize, offset + stop * dtype.itemsize)
-    return points
+
+    return vertex.count, fill
+
+
+def ply_chunks(source: Source) -> Iterator[NDArray[np.float64]] | None:
+    """The vertices of a binary PLY file as ``(m, 3)`` float64 chunks, read lazily (the
+    rows `read_ply` gives); None for an ascii file (read it whole)."""
+    if not (source.data[:4] == b"ply\n" or source.data[:5] == b"ply\r\n"):
+        raise source.error("the file does not start with the PLY magic line 'ply'")
+    header = _parse_header(source)
+    names = [element.name for element in header.elements]
+    if "vertex" not in names or not header.encoding:
+        return None
+    index = names.index("vertex")
+    columns = _xyz_columns(source, header.elements[index])
+    count, fill = _binary_rows(source, header, index, columns)
+
+    def chunks() -> Iterator[NDArray[np.float64]]:
+        for start in range(0, count, _CHUNK_ROWS):
+            stop = min(start + _CHUNK_ROWS, count)
+            out = np.empty((stop - start, 3), dtype=np.float64)
+            fill(start, stop, out)
+            yield out
+
+    return chunks()
 
 
 def _read_ascii(

@@ -1,0 +1,114 @@
+"""Slice a cloud file band by band: streamed, placed, sorted into a store on disk.
+
+Memory follows the band, not the cloud: the file is read in chunks (twice), each chunk
+placed as ``slicer_core.placement.place`` places the whole cloud, the rows sorted by
+height into a ``SortedStore`` in a scratch folder, and the layers sliced window by
+window from it (``slicer_core.pipeline.plan_rows`` and ``slice_layers``). The result is
+the one ``slice_point_cloud`` computes for the whole cloud in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slicer_core.bands import SAMPLE, WINDOW_ROWS
+from slicer_core.io.store import BUCKET_ROWS, SortedStore, sort_into_store
+from slicer_core.io.stream import StreamedCloud
+from slicer_core.layers import rotation_to_z
+from slicer_core.parameters import SliceParameters
+from slicer_core.placement import MILLIMETRES_PER_UNIT, Placement
+from slicer_core.result import SliceResult
+
+
+def store_cloud(
+    stream: StreamedCloud,
+    parameters: SliceParameters,
+    folder: Path,
+    *,
+    bucket_rows: int = BUCKET_ROWS,
+) -> tuple[SortedStore, float]:
+    """The stream's points placed for ``parameters`` and sorted by height into ``folder``.
+
+    Returns
+    -------
+    store : SortedStore
+    z_offset : float
+        What the placement added to the heights (``Placement.offset[2]``).
+    """
+    rotation = rotation_to_z(parameters.build_direction)
+    factor = MILLIMETRES_PER_UNIT[parameters.units] * parameters.scale
+    base = Placement(
+        parameters.units,
+        float(parameters.scale),
+        parameters.z_origin,
+        rotation,
+        factor,
+        np.zeros(3),
+    )
+    moved = not np.array_equal(rotation, np.eye(3)) or factor != 1.0
+    shift: list[float] = [0.0]
+
+    def chunks() -> Iterator[NDArray[np.float64]]:
+        return (base.apply(chunk) for chunk in stream.chunks())
+
+    def offset(lowest: float) -> NDArray[np.float64] | None:
+        # as place(): the bed offset is added when the points moved or it is not zero
+        if parameters.z_origin != "bed":
+            return None
+        vector = np.array([0.0, 0.0, -lowest])
+        shift[0] = float(vector[2])
+        return vector if moved or vector.any() else None
+
+    store = sort_into_store(chunks, folder, offset=offset, bucket_rows=bucket_rows)
+    return store, shift[0]
+
+
+def slice_store(
+    store: SortedStore,
+    parameters: SliceParameters,
+    *,
+    z_offset: float,
+    progress: Callable[[int, int], None] | None = None,
+    sample: int = SAMPLE,
+    window: int = WINDOW_ROWS,
+) -> SliceResult:
+    """Slice the placed, sorted points of a store band by band (see the module).
+
+    ``sample`` and ``window`` as for ``plan_rows`` and ``slice_layers``. Raises as
+    ``slice_point_cloud`` does.
+    """
+    from slicer_core.pipeline import assemble, plan_rows, slice_layers
+
+    plan = plan_rows(store, parameters, z_offset=z_offset, sample=sample)
+    if progress is not None:
+        progress(0, plan.layers)
+    counting = None if progress is None else (lambda index: progress(index + 1, plan.layers))
+    layers = slice_layers(plan, 0, plan.layers, progress=counting, window=window)
+    return assemble(plan.resolved, layers)
+
+
+def slice_stream(
+    stream: StreamedCloud,
+    parameters: SliceParameters,
+    folder: Path,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    bucket_rows: int = BUCKET_ROWS,
+    sample: int = SAMPLE,
+    window: int = WINDOW_ROWS,
+) -> SliceResult:
+    """Slice a streamed cloud band by band, its store in ``folder`` (see the module).
+
+    Raises as ``slice_point_cloud`` does.
+    """
+    store, z_offset = store_cloud(stream, parameters, folder, bucket_rows=bucket_rows)
+    return slice_store(
+        store, parameters, z_offset=z_offset, progress=progress, sample=sample, window=window
+    )
+
+
+__all__ = ["slice_store", "slice_stream", "store_cloud"]

@@ -1,0 +1,174 @@
+"""A height-sorted store of points on disk: streamed chunks bucket-sorted into one .npy file.
+
+A cloud larger than memory is sorted by height in two passes over its chunks: the first
+counts the points and samples their heights (bucket edges with about ``bucket_rows``
+points each), the second appends each chunk's rows to its bucket's file; each bucket is
+then sorted alone and appended to the store. Equal heights stay in stream order, so the
+rows are exactly ``cloud[argsort(z, kind="stable")]``. Rows are read back with plain
+reads (not a mapping), so the process holds only the rows it asked for.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slicer_core.layers import height_order
+
+# Points per bucket of the sort (a bucket is sorted in memory: ~40 bytes a point).
+BUCKET_ROWS = 4_000_000
+# Every this-many-th height of the stream is kept to place the bucket edges.
+SAMPLE_STRIDE = 64
+_ROW = np.dtype((np.float64, 3))
+
+Chunks = Callable[[], Iterable[NDArray[np.float64]]]
+"""Opens the stream again: each call yields the same ``(m, 3)`` float64 chunks."""
+
+
+class SortedStore:
+    """``(n, 3)`` float64 rows sorted by z in a ``.npy`` file (``slicer_core.bands.Rows``).
+
+    Parameters
+    ----------
+    path : Path
+        A C-ordered ``(n, 3)`` float64 ``.npy`` file (``np.load`` maps it too).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        with open(self.path, "rb") as handle:
+            major, _minor = np.lib.format.read_magic(handle)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if major == 1
+                else np.lib.format.read_array_header_2_0
+            )
+            shape, fortran, dtype = read_header(handle)
+            self._offset = handle.tell()
+        if len(shape) != 2 or shape[1] != 3 or fortran or dtype != np.float64:
+            raise ValueError(f"{path}: not a C-ordered (n, 3) float64 array")
+        self._n = int(shape[0])
+
+    def __len__(self) -> int:
+        """Number of rows."""
+        return self._n
+
+    def rows(self, begin: int, end: int) -> NDArray[np.float64]:
+        """Rows ``begin .. end - 1`` as a fresh ``(m, 3)`` float64 array."""
+        begin, end = max(0, begin), min(end, self._n)
+        out = np.empty((max(0, end - begin), 3))
+        if len(out):
+            with open(self.path, "rb", buffering=0) as handle:
+                handle.seek(self._offset + begin * _ROW.itemsize)
+                view = out.data.cast("B")
+                done = 0
+                while done < len(view):
+                    read = handle.readinto(view[done:])
+                    if not read:
+                        raise OSError(f"{self.path}: the store ends at row {begin + done // 24}")
+                    done += read
+        return out
+
+
+def sort_into_store(
+    chunks: Chunks,
+    folder: Path,
+    *,
+    offset: Callable[[float], NDArray[np.float64] | None] = lambda lowest: None,
+    bucket_rows: int = BUCKET_ROWS,
+) -> SortedStore:
+    """Sort the stream's rows by z into ``folder/cloud.npy``.
+
+    Parameters
+    ----------
+    chunks : callable
+        Yields the cloud's ``(m, 3)`` float64 chunks, the same ones at each call.
+    folder : Path
+        An existing folder for the store and its temporary bucket files.
+    offset : callable(lowest z) -> (3,) float64 or None
+        Added to every row before sorting (``None``: nothing), given the lowest
+        height of the stream (the bed placement).
+    bucket_rows : int
+        About how many rows each bucket holds.
+
+    Returns
+    -------
+    SortedStore
+        Of every row of the stream, ``offset`` added; ``(0, 3)`` for an empty one.
+    """
+    count, lowest, sample = _survey(chunks)
+    shift = offset(lowest) if count else None
+    if shift is not None:
+        sample = sample + shift[2]
+    buckets = max(1, -(-count // max(bucket_rows, 1)))
+    edges = np.zeros(0)
+    if count:
+        edges = np.unique(np.quantile(sample, np.arange(1, buckets) / buckets))
+    path = folder / "cloud.npy"
+    scratch = Path(tempfile.mkdtemp(prefix="buckets-", dir=folder))
+    try:
+        with contextlib.ExitStack() as files:
+            handles = [
+                files.enter_context(open(scratch / f"{b}.f8", "wb")) for b in range(len(edges) + 1)
+            ]
+            for chunk in chunks():
+                placed = chunk if shift is None else chunk + shift
+                _bucket(placed, edges, handles)
+        with open(path, "wb") as store:
+            header = {"descr": "<f8", "fortran_order": False, "shape": (count, 3)}
+            np.lib.format.write_array_header_2_0(store, header)
+            for b in range(len(edges) + 1):
+                part = np.fromfile(scratch / f"{b}.f8", dtype=np.float64).reshape(-1, 3)
+                os.unlink(scratch / f"{b}.f8")
+                if len(part):
+                    store.write(np.take(part, height_order(part[:, 2]), axis=0).data)
+                del part
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return SortedStore(path)
+
+
+def _survey(chunks: Chunks) -> tuple[int, float, NDArray[np.float64]]:
+    """Number of rows, lowest z and a strided sample of the heights of a stream."""
+    count, lowest, sample = 0, np.inf, []
+    for chunk in chunks():
+        if len(chunk):
+            z = chunk[:, 2]
+            lowest = min(lowest, float(z.min()))
+            sample.append(z[(-count) % SAMPLE_STRIDE :: SAMPLE_STRIDE].copy())
+            count += len(chunk)
+    heights = np.concatenate(sample) if sample else np.zeros(0)
+    return count, float(lowest), heights
+
+
+def _bucket(rows: NDArray[np.float64], edges: NDArray[np.float64], handles: list) -> None:  # type: ignore[type-arg]
+    """Append each row to its bucket's file (rows keep their order within a bucket)."""
+    which = np.searchsorted(edges, rows[:, 2], side="right")
+    if len(handles) <= 1 << 16:  # a radix sort
+        which = which.astype(np.uint8 if len(handles) <= 1 << 8 else np.uint16)
+    order = np.argsort(which, kind="stable")
+    bounds = np.searchsorted(which[order], np.arange(len(handles) + 1))
+    ordered = np.take(rows, order, axis=0)
+    for b, handle in enumerate(handles):
+        if bounds[b + 1] > bounds[b]:
+            handle.write(np.ascontiguousarray(ordered[bounds[b] : bounds[b + 1]]).data)
+
+
+@contextlib.contextmanager
+def scratch_folder(parent: str | os.PathLike[str] | None = None) -> Iterator[Path]:
+    """A temporary folder (in ``parent``, else the system's), removed afterwards."""
+    folder = Path(tempfile.mkdtemp(prefix="slicer-store-", dir=parent))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+__all__ = ["BUCKET_ROWS", "SortedStore", "scratch_folder", "sort_into_store"]
