@@ -23,11 +23,13 @@ from slicer_core.auto import SPARSE_QUANTILE
 # spread over the height-sorted cloud (every row of a smaller cloud).
 SAMPLE = 1_000_000
 # ... in this many runs of consecutive rows (see sample_rows).
-SAMPLE_RUNS = 100
+SAMPLE_RUNS = 20
+# A window's neighbours are first looked for this many rows (at least) either side.
+MIN_MARGIN = 32_768
 # Queries more than this many rows apart are measured in separate windows.
 RUN_GAP = 4096
 # Rows read at once (a window of layers, a window of neighbour queries).
-WINDOW_ROWS = 2_000_000
+WINDOW_ROWS = 1_000_000
 # Neighbours measured for each point's local spacing (spacing.spacing_profile's default).
 NEIGHBORS = 6
 # A point's local spacing is never below this share of the cloud's spacing.
@@ -153,9 +155,10 @@ def windowed_knn(
         end = int(queries[last - 1]) + 1
         pending = np.arange(first, last)
         first = last
-        margin = max((end - begin) // 8, 64 * k)
-        while len(pending):
-            low, high = max(0, begin - margin), min(n, end + margin)
+        margin = max((end - begin) // 8, MIN_MARGIN, 64 * k)
+        while len(pending):  # (after the first try: around the queries left only)
+            low = max(0, int(queries[pending[0]]) - margin)
+            high = min(n, int(queries[pending[-1]]) + 1 + margin)
             chunk = rows.rows(low, high)
             local = queries[pending] - low
             distances = knn_distances(chunk, k, local)

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from slicer_core.layers import height_order
 
 # Points per bucket of the sort (a bucket is sorted in memory: ~40 bytes a point).
-BUCKET_ROWS = 4_000_000
+BUCKET_ROWS = 2_000_000
 # Every this-many-th height of the stream is kept to place the bucket edges.
 SAMPLE_STRIDE = 64
 _ROW = np.dtype((np.float64, 3))
