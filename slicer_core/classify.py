@@ -14,6 +14,8 @@ def classify_points(
     *,
     cluster_distance: float,
     radii: NDArray[np.float64] | None = None,
+    tangents: NDArray[np.float64] | None = None,
+    lateral: NDArray[np.float64] | None = None,
 ) -> NDArray[np.intp]:
     """Label the connected components of the graph joining points closer than r.
 
@@ -31,6 +33,19 @@ def classify_points(
         than the smaller of theirs (automatic parameters scale r with the local
         spacing, so that a sparse region holds together and a dense one keeps close
         walls apart).
+    tangents : (n, 2) float64, optional
+        The curve's unit direction at each point, zero where unknown (see
+        ``slicer_core.tangents``). With them, two points are not joined across the
+        curve: when each end that knows its direction sees the other more than
+        ``lateral`` of its own (and more than ``SLANT`` of the distance) off its
+        tangent line, and two such ends run parallel (within ``PARALLEL``). That is
+        the step from one wall to a parallel one beside it (a thin wall's two faces,
+        two tubes side by side), which a curve with gaps between its samples as wide
+        as the walls' distance would otherwise take; along a curve, and across a
+        corner (tangents not parallel), points join as before.
+    lateral : (n,) float64, optional
+        How far off its tangent line a point tolerates a partner (noise), with
+        ``tangents``.
 
     Returns
     -------
@@ -44,8 +59,31 @@ def classify_points(
     if radii is None:
         radii = np.full(n, float(cluster_distance))
     radii = np.ascontiguousarray(radii, dtype=np.float64)
-    labels: NDArray[np.intp] = _components(points, radii).astype(np.intp)
-    return labels
+    if tangents is None:
+        labels: NDArray[np.intp] = _components(points, radii).astype(np.intp)
+        return labels
+    lateral = np.zeros(n) if lateral is None else lateral
+    along: NDArray[np.intp] = _components_along(
+        points,
+        radii,
+        np.ascontiguousarray(tangents, dtype=np.float64),
+        np.ascontiguousarray(lateral, dtype=np.float64),
+        SLANT,
+        PARALLEL,
+    ).astype(np.intp)
+    return along
+
+
+# A partner more than this share of the distance off a point's tangent line is across
+# the curve (about 25 degrees: a well sampled curve turns much less between the points
+# of a gap, see classify_points) ...
+SLANT = float(np.sin(np.deg2rad(17.5)))
+# ... and two such points' tangents are parallel within about 30 degrees.
+PARALLEL = float(np.cos(np.deg2rad(30.0)))
+# A step off both points' tangent lines and within about 37 degrees of either one's
+# normal crosses the curve whatever the tangents (across a corner, where the samples
+# miss the corner point, the step runs at about 45 degrees to both).
+SQUARE = 0.8
 
 
 @njit(cache=True, nogil=True)
@@ -88,7 +126,82 @@ def _components(points, radii):  # type: ignore[no-untyped-def]
                         b = _root(parent, q)
                         if a != b:
                             parent[max(a, b)] = min(a, b)
-    # Number the classes by their first point in input order.
+    return _labels(parent)
+
+
+@njit(cache=True, nogil=True)
+def _across(tangents, lateral, slant, p, dx, dy):  # type: ignore[no-untyped-def]
+    """True when ``(dx, dy)`` from point p leaves its tangent line (False: unknown)."""
+    tx, ty = tangents[p, 0], tangents[p, 1]
+    if tx == 0.0 and ty == 0.0:
+        return False
+    off = abs(dx * ty - dy * tx)
+    return off > lateral[p] and off > slant * np.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True, nogil=True)
+def _square(tangents, p, q, dx, dy):  # type: ignore[no-untyped-def]
+    """True when ``(dx, dy)`` is within ``SQUARE`` of either point's normal."""
+    limit = SQUARE * SQUARE * (dx * dx + dy * dy)
+    off_p = dx * tangents[p, 1] - dy * tangents[p, 0]
+    off_q = dx * tangents[q, 1] - dy * tangents[q, 0]
+    return off_p * off_p >= limit or off_q * off_q >= limit
+
+
+@njit(cache=True, nogil=True)
+def _components_along(points, radii, tangents, lateral, slant, parallel):  # type: ignore[no-untyped-def]
+    """``_components`` without the joins across the curve (see ``classify_points``)."""
+    n = points.shape[0]
+    x0 = points[:, 0].min()
+    y0 = points[:, 1].min()
+    cell, nx, ny = grid_shape(x0, y0, points[:, 0].max(), points[:, 1].max(), np.median(radii), n)
+    start, items = bucket_points(points, x0, y0, cell, nx, ny)
+    parent = np.arange(n)
+    for p in range(n):
+        px, py, rp = points[p, 0], points[p, 1], radii[p]
+        known_p = tangents[p, 0] != 0.0 or tangents[p, 1] != 0.0
+        i0, j0 = cell_of(px - rp, py - rp, x0, y0, cell, nx, ny)
+        i1, j1 = cell_of(px + rp, py + rp, x0, y0, cell, nx, ny)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                c = i * ny + j
+                for e in range(start[c], start[c + 1]):
+                    q = items[e]
+                    if q <= p:
+                        continue
+                    reach = min(rp, radii[q])
+                    dx = points[q, 0] - px
+                    dy = points[q, 1] - py
+                    if dx * dx + dy * dy > reach * reach:
+                        continue
+                    known_q = tangents[q, 0] != 0.0 or tangents[q, 1] != 0.0
+                    off_p = _across(tangents, lateral, slant, p, dx, dy)
+                    off_q = _across(tangents, lateral, slant, q, -dx, -dy)
+                    if known_p and known_q:
+                        dot = abs(tangents[p, 0] * tangents[q, 0] + tangents[p, 1] * tangents[q, 1])
+                        if (off_p or off_q) and dot >= parallel:
+                            continue
+                        if off_p and off_q and _square(tangents, p, q, dx, dy):
+                            continue
+                    elif off_p or off_q:
+                        continue
+                    elif not (known_p or known_q):
+                        # neither knows the curve's direction: only as close as the
+                        # noise they tolerate (two lone points on parallel walls)
+                        lone = lateral[p] + lateral[q]
+                        if dx * dx + dy * dy > lone * lone:
+                            continue
+                    a = _root(parent, p)
+                    b = _root(parent, q)
+                    if a != b:
+                        parent[max(a, b)] = min(a, b)
+    return _labels(parent)
+
+
+@njit(cache=True, nogil=True)
+def _labels(parent):  # type: ignore[no-untyped-def]
+    """Class labels from a union-find forest, numbered by first point in input order."""
+    n = parent.shape[0]
     labels = np.empty(n, dtype=np.int64)
     label_of_root = np.full(n, -1, dtype=np.int64)
     count = 0

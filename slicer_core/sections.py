@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -15,6 +16,7 @@ from slicer_core.contour import TracedRing, trace_contour, trace_hole
 from slicer_core.crust import SLIVER, reconstruct_curves
 from slicer_core.parameters import ResolvedParameters
 from slicer_core.result import Contour
+from slicer_core.tangents import curve_tangents
 from slicer_core.topology import (
     nest_rings,
     points_in_ring,
@@ -57,6 +59,14 @@ WIDER_STEP = 1.2
 # A ring edge longer than this many class radii r closes the ring across missing data.
 CHORD_RADII = 1.5
 OPEN_SURFACE = "open surface"
+# A point tolerates a class partner this many local spacings off its curve's tangent
+# line (the scatter of a section's samples across the curve; walls 4 apart stay apart).
+LATERAL_SPACINGS = 1.5
+# ... and a class split along its curves stands when closed rings hold this share.
+APART_CLOSED = 0.95
+APART_WIDTH = 4.0
+# ... and only where it gives two parts of at least this share of the class.
+APART_PART = 0.05
 # Virtual-edge points along a section are a clumpy 1-D sample: crust is given this many
 # point spacings as their spacing (measured on horse.ply at t = 6 s / 0.3 s: mean IoU
 # 0.24 / 0.16 at 2, 0.89 / 0.92 at 4, 0.93 / 0.88 at 6; the walk gives 0.98 / 0.97).
@@ -116,10 +126,13 @@ def layer_sections(
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
     radii = None if spacing is None else cluster_radius(spacing, params.section_band)
+    along = None if spacing is None else _Along(curve_tangents(projected, spacing), spacing)
     labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
     order = np.argsort(labels, kind="stable")
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
         parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
+        if _doubtful(projected, group, parts, params):
+            parts = _curves_apart(projected, group, radii, on_edge, params, along) or parts
         curves = _open_curves(projected, group, spacing, radii, parts, params, where)
         if curves:
             open_contours.extend(curves)
@@ -134,6 +147,89 @@ def layer_sections(
     keep = _crossing(projected, rings, members_of, on_edge, params, open_contours)
     sizes = [len(members_of[i]) for i in keep]
     return _assembled([rings[i] for i in keep], sizes, open_contours)
+
+
+@dataclass(frozen=True)
+class _Along:
+    """Each point's curve direction (``curve_tangents``) and how far off it a partner
+    may lie (``LATERAL_SPACINGS`` local spacings): classes do not join across curves."""
+
+    tangents: NDArray[np.float64]
+    spacing: NDArray[np.float64]
+
+
+def _doubtful(
+    projected: NDArray[np.float64],
+    group: NDArray[np.intp],
+    parts: list[tuple[NDArray[np.intp], TracedRing]],
+    params: ResolvedParameters,
+    *,
+    split: bool = False,
+) -> bool:
+    """True when a class's rings leave it open or miss a share of its points: more
+    than ``INNER_WALL_SHARE`` lie farther than ``INNER_WALL_SPACINGS`` from every ring
+    (a second curve the walk went around, or bridged to). With ``split``, open
+    parts are no reason (they are counted by the caller)."""
+    rings = [traced.points for _, traced in parts if traced.closed]
+    if len(rings) < len(parts) and not split:
+        return True
+    if not rings:
+        return True
+    edges = [ring_edges(ring) for ring in rings]
+    starts = np.concatenate([a for a, _ in edges])
+    ends = np.concatenate([b for _, b in edges])
+    depth = distances_to_segments(projected[group], starts, ends)
+    far = np.count_nonzero(depth > INNER_WALL_SPACINGS * params.point_spacing)
+    return bool(far > INNER_WALL_SHARE * len(group))
+
+
+def _curves_apart(
+    projected: NDArray[np.float64],
+    group: NDArray[np.intp],
+    radii: NDArray[np.float64] | None,
+    on_edge: NDArray[np.bool_],
+    params: ResolvedParameters,
+    along: _Along | None,
+) -> list[tuple[NDArray[np.intp], TracedRing]] | None:
+    """A doubtful class (``_doubtful``) of several curves side by side, split along
+    them, or None.
+
+    The radii r that hold a section's samples together (their gaps reach several
+    spacings) also join two curves that run closer than that: a thin wall's two
+    faces, neighbouring tubes. The class is classified again without the joins
+    across a curve (see ``classify_points``' ``tangents``) and each part traced; the
+    split stands only when the parts' closed rings hold ``APART_CLOSED`` of the
+    class's points, leave none of it far inside (not ``_doubtful`` but for the open
+    parts) and are no strips (wider on average than ``APART_WIDTH`` spacings):
+    where the directions miss a corner, a part is an open piece of one curve, and
+    the class is traced whole as before.
+    """
+    if radii is None or along is None or len(group) < 6:
+        return None
+    labels = classify_points(
+        projected[group],
+        cluster_distance=params.cluster_distance,
+        radii=radii[group],
+        tangents=along.tangents[group],
+        lateral=LATERAL_SPACINGS * along.spacing[group],
+    )
+    sizes = np.bincount(labels)
+    if np.count_nonzero(sizes >= max(6, APART_PART * len(group))) < 2:
+        return None  # one curve and some strays: the class stands as it is
+    # (the parts' open pieces are left out of the closed share and the depth check)
+    order = np.argsort(labels, kind="stable")
+    parts = []
+    for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
+        parts.extend(_trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH))
+    closed = sum(len(members) for members, traced in parts if traced.closed)
+    if closed < APART_CLOSED * len(group) or _doubtful(projected, group, parts, params, split=True):
+        return None
+    wide = APART_WIDTH * params.point_spacing
+    for _, traced in parts:
+        ring = traced.points
+        if traced.closed and 2.0 * abs(signed_area(ring)) < wide * ring_perimeter(ring):
+            return None  # a strip around a piece of an open curve, not a section
+    return parts
 
 
 def _assembled(

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from slicer_core.classify import classify_points
+from slicer_core.tangents import curve_tangents
 
 
 def _partition(labels: np.ndarray) -> set[frozenset[int]]:
@@ -132,3 +133,47 @@ def test_partition_does_not_depend_on_input_order() -> None:
     unshuffled[order] = shuffled
     assert _partition(unshuffled) == _partition(labels)
     assert len(np.unique(labels)) > 1
+
+
+def _dashed(y: float, rng: np.random.Generator) -> np.ndarray:
+    """Samples along the line at height y, 0.3 apart with a gap of 6 every 10 units."""
+    x = np.arange(0.0, 60.0, 0.3)
+    x = x[(x % 10.0) < 4.0]
+    return np.c_[x, y + rng.normal(scale=0.05, size=len(x))]
+
+
+def test_walls_closer_than_their_gaps_stay_apart_along_their_tangents() -> None:
+    # Two parallel walls 3 apart whose samples leave gaps of 6: r = 7 holds each wall
+    # together, and joins the two walls unless steps across the curve are refused.
+    rng = np.random.default_rng(5)
+    points = np.vstack([_dashed(0.0, rng), _dashed(3.0, rng)])
+    radii = np.full(len(points), 7.0)
+    assert len(np.unique(classify_points(points, cluster_distance=7.0, radii=radii))) == 1
+    tangents = curve_tangents(points, np.full(len(points), 0.5))
+    assert np.all(np.abs(tangents[:, 0]) > 0.99)  # every sample sees a horizontal line
+    labels = classify_points(
+        points,
+        cluster_distance=7.0,
+        radii=radii,
+        tangents=tangents,
+        lateral=np.full(len(points), 0.75),
+    )
+    half = len(points) // 2
+    assert len(np.unique(labels)) == 2
+    assert len(np.unique(labels[:half])) == 1 and len(np.unique(labels[half:])) == 1
+
+
+def test_a_corner_stays_one_class_with_tangents() -> None:
+    # An L of two perpendicular sides, the corner missing from the samples.
+    side = np.arange(1.5, 20.0, 0.3)
+    points = np.vstack([np.c_[side, np.zeros(len(side))], np.c_[np.zeros(len(side)), side]])
+    radii = np.full(len(points), 7.0)
+    tangents = curve_tangents(points, np.full(len(points), 0.5))
+    labels = classify_points(
+        points,
+        cluster_distance=7.0,
+        radii=radii,
+        tangents=tangents,
+        lateral=np.full(len(points), 0.75),
+    )
+    assert len(np.unique(labels)) == 1
