@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -126,13 +125,12 @@ def layer_sections(
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
     radii = None if spacing is None else cluster_radius(spacing, params.section_band)
-    along = None if spacing is None else _Along(curve_tangents(projected, spacing), spacing)
     labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
     order = np.argsort(labels, kind="stable")
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-        parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
-        if _doubtful(projected, group, parts, params):
-            parts = _curves_apart(projected, group, radii, on_edge, params, along) or parts
+        parts = _curves_apart(projected, group, radii, spacing, on_edge, params)
+        if parts is None:
+            parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
         curves = _open_curves(projected, group, spacing, radii, parts, params, where)
         if curves:
             open_contours.extend(curves)
@@ -149,30 +147,16 @@ def layer_sections(
     return _assembled([rings[i] for i in keep], sizes, open_contours)
 
 
-@dataclass(frozen=True)
-class _Along:
-    """Each point's curve direction (``curve_tangents``) and how far off it a partner
-    may lie (``LATERAL_SPACINGS`` local spacings): classes do not join across curves."""
-
-    tangents: NDArray[np.float64]
-    spacing: NDArray[np.float64]
-
-
-def _doubtful(
+def _misses_points(
     projected: NDArray[np.float64],
     group: NDArray[np.intp],
     parts: list[tuple[NDArray[np.intp], TracedRing]],
     params: ResolvedParameters,
-    *,
-    split: bool = False,
 ) -> bool:
-    """True when a class's rings leave it open or miss a share of its points: more
-    than ``INNER_WALL_SHARE`` lie farther than ``INNER_WALL_SPACINGS`` from every ring
-    (a second curve the walk went around, or bridged to). With ``split``, open
-    parts are no reason (they are counted by the caller)."""
+    """True when a class's closed rings miss a share of its points: more than
+    ``INNER_WALL_SHARE`` lie farther than ``INNER_WALL_SPACINGS`` from every ring
+    (a second curve the walks went around, or bridged to)."""
     rings = [traced.points for _, traced in parts if traced.closed]
-    if len(rings) < len(parts) and not split:
-        return True
     if not rings:
         return True
     edges = [ring_edges(ring) for ring in rings]
@@ -187,31 +171,33 @@ def _curves_apart(
     projected: NDArray[np.float64],
     group: NDArray[np.intp],
     radii: NDArray[np.float64] | None,
+    spacing: NDArray[np.float64] | None,
     on_edge: NDArray[np.bool_],
     params: ResolvedParameters,
-    along: _Along | None,
 ) -> list[tuple[NDArray[np.intp], TracedRing]] | None:
-    """A doubtful class (``_doubtful``) of several curves side by side, split along
-    them, or None.
+    """A class of several curves side by side, split along them, or None.
 
     The radii r that hold a section's samples together (their gaps reach several
     spacings) also join two curves that run closer than that: a thin wall's two
     faces, neighbouring tubes. The class is classified again without the joins
-    across a curve (see ``classify_points``' ``tangents``) and each part traced; the
-    split stands only when the parts' closed rings hold ``APART_CLOSED`` of the
-    class's points, leave none of it far inside (not ``_doubtful`` but for the open
-    parts) and are no strips (wider on average than ``APART_WIDTH`` spacings):
-    where the directions miss a corner, a part is an open piece of one curve, and
-    the class is traced whole as before.
+    across a curve (see ``classify_points``' ``tangents``) and each part traced. The
+    split stands only where it gives two parts of ``APART_PART`` of the class or
+    more, and the parts' closed rings hold ``APART_CLOSED`` of its points, leave none
+    far inside (``_misses_points``), are no strips (narrower on average than
+    ``APART_WIDTH`` spacings), take no step longer than ``CHORD_RADII`` radii r and
+    form a valid polygon set. Otherwise (one curve; or where the directions miss a
+    corner, so that a part is an open piece of one curve) None: the class is traced
+    whole as before.
     """
-    if radii is None or along is None or len(group) < 6:
+    if radii is None or spacing is None or len(group) < 6:
         return None
+    local = spacing[group]
     labels = classify_points(
         projected[group],
         cluster_distance=params.cluster_distance,
         radii=radii[group],
-        tangents=along.tangents[group],
-        lateral=LATERAL_SPACINGS * along.spacing[group],
+        tangents=curve_tangents(projected[group], local),
+        lateral=LATERAL_SPACINGS * local,
     )
     sizes = np.bincount(labels)
     if np.count_nonzero(sizes >= max(6, APART_PART * len(group))) < 2:
@@ -222,14 +208,21 @@ def _curves_apart(
     for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
         parts.extend(_trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH))
     closed = sum(len(members) for members, traced in parts if traced.closed)
-    if closed < APART_CLOSED * len(group) or _doubtful(projected, group, parts, params, split=True):
+    if closed < APART_CLOSED * len(group) or _misses_points(projected, group, parts, params):
         return None
     wide = APART_WIDTH * params.point_spacing
-    for _, traced in parts:
+    rings = []
+    for members, traced in parts:
         ring = traced.points
-        if traced.closed and 2.0 * abs(signed_area(ring)) < wide * ring_perimeter(ring):
+        if not traced.closed:
+            continue
+        if 2.0 * abs(signed_area(ring)) < wide * ring_perimeter(ring):
             return None  # a strip around a piece of an open curve, not a section
-    return parts
+        starts, ends = ring_edges(ring)
+        if float(np.hypot(*(ends - starts).T).max()) > CHORD_RADII * _reach(radii, members, params):
+            return None  # a walk that cut across its curve
+        rings.append(ring)
+    return parts if not valid_rings(rings).dropped else None
 
 
 def _assembled(

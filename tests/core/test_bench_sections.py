@@ -32,9 +32,12 @@ CASES = [
     ("plate-0", "clean", 0.3),
     ("spheres-0", "patchy", 3.0),
     ("plate-0", "patchy", 3.0),
+    # thin walls close together (44d074f gave invalid layers here; before the split along
+    # the curves, the walls of neighbouring tubes were joined: IoU 0.57 / 0.47)
+    ("tubes-0", "clean", 6.0),
+    ("tubes-0", "clean", 1.0),
 ]
-# Validity only: thin walls close together (44d074f gave invalid layers here).
-VALIDITY_ONLY = [("tubes-0", "clean", 6.0), ("tubes-0", "clean", 1.0)]
+VALIDITY_ONLY: list[tuple[str, str, float]] = []
 Run = Callable[[str, str, float], CaseFigures]
 
 
@@ -119,6 +122,12 @@ NOT_YET = {
     ("plate-0", "clean", 0.3): "issue 9: IoU 0.977, count right 90% < 95%",
     ("spheres-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.90 < 0.95",
     ("plate-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.58 < 0.95",
+    ("tubes-0", "clean", 6.0): "issue 9: IoU 0.961, count right 70% (walls of touching tubes)",
+    (
+        "tubes-0",
+        "clean",
+        1.0,
+    ): "issue 9: IoU 0.921, count right 90% (a 2 s wall with noise between its faces)",
 }
 
 
