@@ -147,6 +147,18 @@ def plan_slice(
     layers in any ranges (:func:`slice_layers`) and assembling them gives exactly
     ``slice_point_cloud``.
     """
+    cloud, z_offset = placed_and_sorted(points, parameters)
+    return _plan_sorted(cloud, parameters, z_offset, sample)
+
+
+def placed_and_sorted(
+    points: NDArray[np.float64], parameters: SliceParameters
+) -> tuple[NDArray[np.float64], float]:
+    """The cloud validated, placed (see ``slicer_core.placement``) and sorted by height
+    ``(n, 3)``, and what the placement added to the heights (for :func:`plan_rows`).
+
+    Raises as :func:`slice_point_cloud` does.
+    """
     placement, cloud = place(
         _validated(points),
         units=parameters.units,
@@ -156,7 +168,7 @@ def plan_slice(
     )
     order = height_order(cloud[:, 2])
     cloud = np.take(cloud, order, axis=0)  # (3x faster than cloud[order] for rows)
-    return _plan_sorted(cloud, parameters, float(placement.offset[2]), sample)
+    return cloud, float(placement.offset[2])
 
 
 def _plan_sorted(
@@ -502,6 +514,7 @@ __all__ = [
     "Progress",
     "SlicePlan",
     "assemble",
+    "placed_and_sorted",
     "plan_rows",
     "plan_slice",
     "slice_layers",

@@ -240,8 +240,7 @@ def start_split(
 
     from service.farm import split
     from service.farm.app import SLICE_PART
-    from slicer_core.export import source_of
-    from slicer_core.io import load_point_cloud
+    from slicer_core.io.store import scratch_folder
     from slicer_core.parameters import SliceParameters
 
     settings = app.slicer_settings
@@ -251,13 +250,14 @@ def start_split(
     scratch = Layout(settings.data_dir).tmp
     with keep_lease(store, record.id, attempt, settings.lease_s):
         try:
-            started = time.perf_counter()
-            cloud = load_point_cloud(path, format=record.input_format)
-            read_s = time.perf_counter() - started
             parameters = SliceParameters(**record.parameter_values, max_layers=settings.max_layers)
-            plan = split.make_plan(cloud.points, parameters)
-            meta = {"source": source_of(cloud), "read_s": read_s}
-            split.save_plan(storage, folder, plan, meta, scratch=scratch)
+            scratch.mkdir(parents=True, exist_ok=True)
+            with scratch_folder(scratch) as sorting:  # the sorted store, until stored
+                plan, source, read_s = split.plan_file(
+                    path, record.input_format, parameters, sorting
+                )
+                meta = {"source": source, "read_s": read_s}
+                split.save_plan(storage, folder, plan, meta, scratch=scratch)
         except Exception as error:
             _discard(storage, attempt_prefix(record.id, attempt))
             _fail(store, record, attempt, error)
@@ -322,9 +322,8 @@ def slice_part(app: SlicerCelery, job_id: str, attempt: int, first: int, stop: i
 
     with keep_lease(store, job_id, attempt, settings.lease_s):
         try:
-            with storage.local_dir(split.plan_prefix(folder)) as local:
-                plan, meta = split.load_plan(local)
-                layers = split.slice_range(plan, first, stop, progress=progress)
+            plan, meta = split.load_plan(storage, folder)  # its rows: only this range's
+            layers = split.slice_range(plan, first, stop, progress=progress)
             split.save_part(storage, folder, first, layers)
         except _Stop:
             return "stopped"
