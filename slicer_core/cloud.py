@@ -10,8 +10,38 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+class ReadValue:
+    """What a value read from a source says about it: the rows dropped, the coordinates' bounds.
+
+    Shared by `PointCloud` and `Mesh`, which hold ``dropped`` and name their coordinates.
+    """
+
+    dropped: Mapping[str, int]
+
+    def _coordinates(self) -> NDArray[np.float64]:
+        """The ``(n, 3)`` coordinates the bounds are of (points, or a mesh's vertices)."""
+        raise NotImplementedError
+
+    def _freeze_dropped(self) -> None:
+        """Make ``dropped`` a read-only copy (from ``__post_init__`` of a frozen dataclass)."""
+        object.__setattr__(self, "dropped", MappingProxyType(dict(self.dropped)))
+
+    @property
+    def dropped_total(self) -> int:
+        """Number of rows (a mesh: faces) discarded, all reasons together."""
+        return int(sum(self.dropped.values()))
+
+    @property
+    def bounds(self) -> NDArray[np.float64]:
+        """``(2, 3)`` array: the minimum and maximum corner (zeros when there are none)."""
+        coordinates = self._coordinates()
+        if len(coordinates) == 0:
+            return np.zeros((2, 3))
+        return np.stack([coordinates.min(axis=0), coordinates.max(axis=0)])
+
+
 @dataclass(frozen=True)
-class PointCloud:
+class PointCloud(ReadValue):
     """A cloud of 3D points read from one source.
 
     Attributes
@@ -38,16 +68,7 @@ class PointCloud:
         if points.flags.writeable:
             points.flags.writeable = False  # no copy: readers hand over arrays they own
         object.__setattr__(self, "points", points)
-        object.__setattr__(self, "dropped", MappingProxyType(dict(self.dropped)))
+        self._freeze_dropped()
 
-    @property
-    def dropped_total(self) -> int:
-        """Number of rows discarded, all reasons together."""
-        return int(sum(self.dropped.values()))
-
-    @property
-    def bounds(self) -> NDArray[np.float64]:
-        """``(2, 3)`` array: the minimum and maximum corner (zeros for an empty cloud)."""
-        if len(self.points) == 0:
-            return np.zeros((2, 3))
-        return np.stack([self.points.min(axis=0), self.points.max(axis=0)])
+    def _coordinates(self) -> NDArray[np.float64]:
+        return self.points

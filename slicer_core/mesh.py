@@ -5,14 +5,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
 
+from slicer_core.cloud import ReadValue
+
 
 @dataclass(frozen=True)
-class Mesh:
+class Mesh(ReadValue):
     """A triangle mesh read from one source (an STL, OBJ, OFF or PLY file with faces).
 
     Attributes
@@ -48,17 +49,10 @@ class Mesh:
             array.flags.writeable = False
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)
-        object.__setattr__(self, "dropped", MappingProxyType(dict(self.dropped)))
+        self._freeze_dropped()
 
-    @property
-    def dropped_total(self) -> int:
-        """Number of faces discarded, all reasons together."""
-        return int(sum(self.dropped.values()))
-
-    @property
-    def bounds(self) -> NDArray[np.float64]:
-        """``(2, 3)`` array: the minimum and maximum corner of the vertices."""
-        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+    def _coordinates(self) -> NDArray[np.float64]:
+        return self.vertices
 
     @cached_property
     def boundary_edges(self) -> int:
