@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,20 +17,9 @@ from service.farm.claims import claim_job
 from service.farm.tasks import send_job
 from tests.service.conftest import Live, live_server, server_settings
 from tests.service.farm.processes import Farm, api_process, worker_process
-from tests.service.farm.servers import Redis, free_port, redis_server
+from tests.service.farm.servers import Redis, free_port
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def redis(tmp_path: Path) -> Iterator[Redis]:
-    with redis_server(tmp_path) as server:
-        yield server
-
-
-@pytest.fixture
-def farm(tmp_path: Path, redis: Redis, postgres_database: str) -> Farm:
-    return Farm(tmp_path / "data", postgres_database, redis.url, split_layers=5)
 
 
 def without_timing(document: dict[str, Any]) -> dict[str, Any]:

@@ -3,29 +3,18 @@ job counters come from the store they all write."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.service.conftest import live_server
 from tests.service.farm.processes import Farm, worker_process
-from tests.service.farm.servers import Redis, redis_server
 from tests.service.test_metrics import samples, total, value
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture
-def redis(tmp_path: Path) -> Iterator[Redis]:
-    with redis_server(tmp_path) as server:
-        yield server
-
-
-def test_the_apis_metrics_count_the_jobs_the_workers_ran(
-    tmp_path: Path, redis: Redis, postgres_database: str, cloud: Path
-) -> None:
-    farm = Farm(tmp_path / "data", postgres_database, redis.url, split_layers=5)
+def test_the_apis_metrics_count_the_jobs_the_workers_ran(farm: Farm, cloud: Path) -> None:
     with worker_process(farm, concurrency=2), live_server(farm.settings()) as live:
         parameters = ['{"layers": 4}', '{"layers": 12}', '{"layers": 3}']  # the second is split
         jobs = [live.submit(cloud, text).json() for text in parameters]

@@ -3,30 +3,20 @@ never retry a live attempt), and one whose parts were lost is still retried."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.service.conftest import live_server
 from tests.service.farm.processes import Farm, worker_process
-from tests.service.farm.servers import Redis, redis_server
+from tests.service.farm.servers import Redis
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture
-def redis(tmp_path: Path) -> Iterator[Redis]:
-    with redis_server(tmp_path) as server:
-        yield server
-
-
-def test_parts_waiting_behind_another_job_do_not_lose_their_lease(
-    tmp_path: Path, redis: Redis, postgres_database: str, cloud: Path
-) -> None:
+def test_parts_waiting_behind_another_job_do_not_lose_their_lease(farm: Farm, cloud: Path) -> None:
     # one worker process: while it runs the whole job (4 s, twice the lease), the split
     # job's remaining parts wait in the broker and nothing of that attempt is running
-    farm = Farm(tmp_path / "data", postgres_database, redis.url, split_layers=5)
     with worker_process(farm, concurrency=1), live_server(farm.settings()) as live:
         split = live.submit(cloud, '{"layers": 15}', hook="slow:0.3").json()
         live.wait(split["id"], lambda job: job["progress"]["layers_total"] == 15)
@@ -36,10 +26,7 @@ def test_parts_waiting_behind_another_job_do_not_lose_their_lease(
         assert [job["attempts"] for job in done] == [1, 1], done
 
 
-def test_parts_lost_with_the_broker_are_retried(
-    tmp_path: Path, redis: Redis, postgres_database: str, cloud: Path
-) -> None:
-    farm = Farm(tmp_path / "data", postgres_database, redis.url, split_layers=5)
+def test_parts_lost_with_the_broker_are_retried(farm: Farm, redis: Redis, cloud: Path) -> None:
     with worker_process(farm, concurrency=1), live_server(farm.settings()) as live:
         split = live.submit(cloud, '{"layers": 15}', hook="slow:0.3").json()
         live.wait(split["id"], lambda job: job["progress"]["layers_done"] >= 1)

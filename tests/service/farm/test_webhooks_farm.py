@@ -3,29 +3,16 @@ same transaction) and the API processes deliver it, two replicas never the same 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.service.conftest import live_server
 from tests.service.farm.processes import Farm, worker_process
-from tests.service.farm.servers import Redis, redis_server
 from tests.service.receivers import receiver
 from tests.service.test_webhooks import FAST_RETRIES, SLOW, delivery_settled, submit
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def redis(tmp_path: Path) -> Iterator[Redis]:
-    with redis_server(tmp_path) as server:
-        yield server
-
-
-@pytest.fixture
-def farm(tmp_path: Path, redis: Redis, postgres_database: str) -> Farm:
-    return Farm(tmp_path / "data", postgres_database, redis.url, split_layers=5)
 
 
 def test_a_split_farm_job_is_delivered_once_per_attempt_by_two_api_replicas(
