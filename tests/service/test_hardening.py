@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
@@ -293,37 +293,48 @@ def test_delete_racing_result_reads_gives_no_500_and_no_truncated_200(tmp_path: 
     cloud = cylinder(tmp_path / "c.xyz", points=800)
     with live_server(server_settings(tmp_path / "data")) as live:
         ids = [live.submit(cloud, '{"layers": 3}').json()["id"] for _ in range(30)]
-        paths = ["result", "result.svg", "result.cli", "layers/1.svg"]
-        whole: dict[tuple[str, str], bytes] = {}
+        race_delete_with_reads(live, ids, ["result", "result.svg", "result.cli", "layers/1.svg"])
+
+
+def race_delete_with_reads(
+    live: Live, ids: Sequence[str], paths: Sequence[str], *, readers: int = 24
+) -> dict[tuple[str, str], bytes]:
+    """Race each finished job's DELETE with ``readers`` GETs of its files (round robin).
+
+    Every answer must be a 200 with the whole body read before, a 404 or a 410: never a 500,
+    never a truncated 200. Returns the whole bodies, by (job id, path).
+    """
+    whole: dict[tuple[str, str], bytes] = {}
+    for job_id in ids:
+        assert live.wait(job_id, timeout=120)["status"] == "succeeded"
+        for path in paths:
+            whole[job_id, path] = live.client.get(f"/v1/jobs/{job_id}/{path}").content
+        read_cli(whole[job_id, "result.cli"].decode("ascii"))  # a whole, strict CLI file
+    seen: list[tuple[int, bool]] = []
+    with httpx.Client(base_url=live.url, timeout=60) as client:
         for job_id in ids:
-            assert live.wait(job_id, timeout=120)["status"] == "succeeded"
-            for path in paths:
-                whole[job_id, path] = live.client.get(f"/v1/jobs/{job_id}/{path}").content
-            read_cli(whole[job_id, "result.cli"].decode("ascii"))  # a whole, strict CLI file
-        seen: list[tuple[int, bool]] = []
-        with httpx.Client(base_url=live.url, timeout=60) as client:
-            for job_id in ids:
-                start = threading.Barrier(25)
+            start = threading.Barrier(readers + 1)
 
-                def read(i: int, job_id: str = job_id, start: threading.Barrier = start) -> None:
-                    path = paths[i % len(paths)]
-                    start.wait()
-                    response = client.get(f"/v1/jobs/{job_id}/{path}")
-                    complete = response.content == whole[job_id, path]
-                    seen.append((response.status_code, response.status_code != 200 or complete))
+            def read(i: int, job_id: str = job_id, start: threading.Barrier = start) -> None:
+                path = paths[i % len(paths)]
+                start.wait()
+                response = client.get(f"/v1/jobs/{job_id}/{path}")
+                complete = response.content == whole[job_id, path]
+                seen.append((response.status_code, response.status_code != 200 or complete))
 
-                def delete(job_id: str = job_id, start: threading.Barrier = start) -> None:
-                    start.wait()
-                    assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
+            def delete(job_id: str = job_id, start: threading.Barrier = start) -> None:
+                start.wait()
+                assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
 
-                with ThreadPoolExecutor(25) as pool:
-                    futures = [pool.submit(read, i) for i in range(24)] + [pool.submit(delete)]
-                    for future in futures:
-                        future.result()
-        statuses = {status for status, _ in seen}
-        assert statuses <= {200, 404, 410}, statuses
-        assert all(complete for _, complete in seen), "a 200 had a truncated body"
-        assert len(seen) == 30 * 24
+            with ThreadPoolExecutor(readers + 1) as pool:
+                futures = [pool.submit(read, i) for i in range(readers)] + [pool.submit(delete)]
+                for future in futures:
+                    future.result()
+    statuses = {status for status, _ in seen}
+    assert statuses <= {200, 404, 410}, statuses
+    assert all(complete for _, complete in seen), "a 200 had a truncated body"
+    assert len(seen) == len(ids) * readers
+    return whole
 
 
 def test_result_files_deleted_by_hand_are_410(live: Live, cloud: Path) -> None:

@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import gzip
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import httpx
-
-from tests.cli_reader import read_cli
 from tests.core.test_export_printers import read_3mf
 from tests.service.conftest import cylinder, live_server, server_settings
 from tests.service.s3 import S3Server
 from tests.service.test_api import assert_problem
+from tests.service.test_hardening import race_delete_with_reads
 
 RESULT_PATHS = ["result", "result.svg", "result.cli", "result.3mf", "layers/1.svg"]
 
@@ -82,35 +78,7 @@ def test_delete_racing_result_reads_on_s3_gives_no_500_and_no_truncated_200(
     bucket = s3.bucket()
     with live_server(server_settings(tmp_path / "data", **s3.settings(bucket))) as live:
         ids = [live.submit(cloud, '{"layers": 3}').json()["id"] for _ in range(10)]
-        whole: dict[tuple[str, str], bytes] = {}
+        whole = race_delete_with_reads(live, ids, RESULT_PATHS, readers=16)
         for job_id in ids:
-            assert live.wait(job_id, timeout=120)["status"] == "succeeded"
-            for path in RESULT_PATHS:
-                whole[job_id, path] = live.client.get(f"/v1/jobs/{job_id}/{path}").content
-            read_cli(whole[job_id, "result.cli"].decode("ascii"))  # whole and strict
             assert read_3mf(whole[job_id, "result.3mf"])  # lib3mf reads it back
-        seen: list[tuple[int, bool]] = []
-        with httpx.Client(base_url=live.url, timeout=60) as client:
-            for job_id in ids:
-                start = threading.Barrier(17)
-
-                def read(i: int, job_id: str = job_id, start: threading.Barrier = start) -> None:
-                    path = RESULT_PATHS[i % len(RESULT_PATHS)]
-                    start.wait()
-                    response = client.get(f"/v1/jobs/{job_id}/{path}")
-                    complete = response.content == whole[job_id, path]
-                    seen.append((response.status_code, response.status_code != 200 or complete))
-
-                def delete(job_id: str = job_id, start: threading.Barrier = start) -> None:
-                    start.wait()
-                    assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
-
-                with ThreadPoolExecutor(17) as pool:
-                    futures = [pool.submit(read, i) for i in range(16)] + [pool.submit(delete)]
-                    for future in futures:
-                        future.result()
-        statuses = {status for status, _ in seen}
-        assert statuses <= {200, 404, 410}, statuses
-        assert all(complete for _, complete in seen), "a 200 had a truncated body"
-        assert len(seen) == 10 * 16
         assert s3.keys(bucket) == []
