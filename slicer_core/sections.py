@@ -55,6 +55,8 @@ PATCH_EDGE_SHARE = 0.1
 # A class whose walk fails is walked again with steps up to its largest radius when
 # that is at least this much larger than r.
 WIDER_STEP = 1.2
+# A class's radius is this quantile of its points' own radii (see _reach).
+REACH_QUANTILE = 0.9
 # A ring edge longer than this many class radii r closes the ring across missing data.
 CHORD_RADII = 1.5
 OPEN_SURFACE = "open surface"
@@ -243,7 +245,18 @@ def _assembled(
 def _reach(
     radii: NDArray[np.float64] | None, members: NDArray[np.intp], params: ResolvedParameters
 ) -> float:
-    """The largest class radius r of ``members`` (the fixed r without local radii)."""
+    """The class radius r of ``members``: the ``REACH_QUANTILE`` of their own radii
+    (the fixed r without local radii), so that a few stray points, whose own radii are
+    large, do not set it."""
+    if radii is None:
+        return params.cluster_distance
+    return float(np.quantile(radii[members], REACH_QUANTILE))
+
+
+def _largest(
+    radii: NDArray[np.float64] | None, members: NDArray[np.intp], params: ResolvedParameters
+) -> float:
+    """The largest own radius r of ``members`` (the fixed r without local radii)."""
     return params.cluster_distance if radii is None else float(radii[members].max())
 
 
@@ -446,7 +459,7 @@ def _without_chords(
     """
     kept_rings, kept_members = [], []
     for ring, members in zip(rings, members_of, strict=True):
-        reach = _reach(radii, members, params)
+        reach = _largest(radii, members, params)
         starts, ends = ring_edges(ring)
         lengths = np.hypot(*(ends - starts).T)
         gaps = np.zeros(len(lengths))

@@ -48,3 +48,26 @@ def test_a_one_sided_scan_gives_open_polylines_along_the_points(ratio: float, no
     covered = [sum(len(c.points) for c in layer.contours) for layer in inner]
     assert np.mean(np.array(covered) >= 20) >= 0.95, sorted(covered)[:10]
     assert any("open curves" in warning for warning in result.warnings)
+
+
+def _v_scan(n: int, seed: int, *, arm: float = 0.4, strays: int = 30) -> np.ndarray:
+    """Two walls meeting at a right angle, seen from outside only, and stray points."""
+    rng = np.random.default_rng(seed)
+    along, z, left = rng.uniform(0.0, arm, n), rng.uniform(0.0, 1.0, n), rng.random(n) < 0.5
+    walls = np.column_stack([np.where(left, -along, along), along, z]) / [np.sqrt(2), np.sqrt(2), 1]
+    stray = np.column_stack(
+        [rng.uniform(-0.4, 0.4, strays), rng.uniform(-0.1, 0.5, strays), rng.uniform(0, 1, strays)]
+    )
+    return np.vstack([walls, stray])
+
+
+def test_regression_stray_points_do_not_let_a_one_sided_corner_close() -> None:
+    # pcl-milk.pcd (a carton's corner seen from one side, with stray points) and
+    # bunny-scan.ply: a stray point's own radius is large, and a class's reach was its
+    # largest radius, so a V of open data was taken for a small compact section and
+    # closed across the unseen side (12 layers of these 3 x 40; now 1).
+    closed = []
+    for seed in range(3):
+        result = slice_point_cloud(_v_scan(8000, seed), SliceParameters(layers=40))
+        closed += [(seed, layer.index) for layer in result.layers if layer.sections]
+    assert len(closed) <= 2, closed
