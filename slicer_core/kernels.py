@@ -3,7 +3,9 @@
 numba compiles a kernel on its first call and keeps the machine code in its disk cache
 (``__pycache__`` beside the module, or ``NUMBA_CACHE_DIR``); a later process loads it in
 milliseconds. `warm_up` makes every kernel a slice needs ready in this process, so that
-no job pays for compiling; `cache_is_cold` says, before a slice, whether it will.
+no job pays for compiling; `cache_is_cold` says, before a slice, whether it will. Both
+take the kind of input (`KINDS`): a mesh slice needs a few kernels (seconds to compile),
+a cloud slice the whole cloud pipeline's (a minute).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import importlib
 import time
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -27,6 +29,24 @@ KERNEL_MODULES = (
     "slicer_core.classify",
     "slicer_core.projection",
 )
+
+Kind = Literal["mesh", "cloud"]
+KINDS: tuple[Kind, ...] = ("mesh", "cloud")
+# The kernels each kind of input uses: a mesh is cut exactly (chains of segments into
+# rings, ``mesh_sections``, and their areas, ``topology``: these two kernels), a cloud
+# goes through every stage of ``pipeline`` (every module's kernels but the chains').
+# Checked by the tests: a warm-up of one kind leaves that kind warm, and slices of it
+# compile nothing more.
+_MESH_KERNELS = ("slicer_core._chain_kernel.chain_segments", "slicer_core._ring_kernel.ring_area")
+_MESH_ONLY_MODULES = ("slicer_core._chain_kernel",)
+
+
+def _of_kind(module: str, qualname: str, kind: Kind | None) -> bool:
+    """Whether kernel ``module.qualname`` is used by slices of ``kind`` (None: any)."""
+    if kind == "mesh":
+        return f"{module}.{qualname}" in _MESH_KERNELS
+    return kind is None or module not in _MESH_ONLY_MODULES
+
 
 # The warm-up cloud: a seeded tube (closed sections) beside half a tube (open curves,
 # whose free ends crust joins across gaps), sliced into this many layers.
@@ -77,8 +97,8 @@ class KernelReport:
         return f"{done} in {self.seconds:.1f} s; cache {self.cache_dir}"
 
 
-def kernel_dispatchers() -> list[Any]:
-    """Every kernel defined in `KERNEL_MODULES` except those inlined into their callers."""
+def kernel_dispatchers(kind: Kind | None = None) -> list[Any]:
+    """Every kernel that ``kind`` of input uses (None: any), but those inlined into callers."""
     from numba.core.registry import CPUDispatcher
 
     found = []
@@ -89,6 +109,7 @@ def kernel_dispatchers() -> list[Any]:
                 isinstance(value, CPUDispatcher)
                 and value.py_func.__module__ == name
                 and value.targetoptions.get("inline", "never") == "never"
+                and _of_kind(name, value.py_func.__qualname__, kind)
             ):
                 found.append(value)
     return found
@@ -99,14 +120,15 @@ def cache_dir() -> str:
     return str(kernel_dispatchers()[0].stats.cache_path)
 
 
-def cache_is_cold() -> bool:
-    """Whether some kernel is neither in memory nor in the disk cache for this source and CPU.
+def cache_is_cold(kind: Kind | None = None) -> bool:
+    """Whether a kernel ``kind`` of input uses (None: any) is neither in memory nor in the
+    disk cache for this source and CPU.
 
     Reads each kernel's cache index as numba does on a first call: missing, written by
     another numba or Python, for an older version of the source, or for another CPU
     all count as cold.
     """
-    for dispatcher in kernel_dispatchers():
+    for dispatcher in kernel_dispatchers(kind):
         if dispatcher.overloads:  # compiled or loaded in this process already
             continue
         magic = dispatcher.targetctx.codegen().magic_tuple()
@@ -129,8 +151,9 @@ def _counts() -> tuple[int, int]:
     return compiled, loaded
 
 
-def warm_up() -> KernelReport:
-    """Compile or load every kernel a slice uses, by slicing a small seeded cloud and mesh.
+def warm_up(kind: Kind | None = None) -> KernelReport:
+    """Compile or load every kernel a slice of ``kind`` (None: of either kind) uses, by
+    slicing a small seeded cloud, or mesh.
 
     A tube and half a tube beside it (closed sections and open curves) are sliced
     with each projection method and each contour option, and an octahedron as a mesh,
@@ -144,13 +167,15 @@ def warm_up() -> KernelReport:
 
     started = time.perf_counter()
     before = _counts()
-    points = _warm_cloud(_WARM_POINTS)
-    runs = [SliceParameters(layers=_WARM_LAYERS, method=cast(Method, m)) for m in METHODS]
-    runs += [SliceParameters(layers=_WARM_LAYERS, contour=cast(Contour, c)) for c in CONTOURS]
-    for parameters in runs:
-        slice_point_cloud(points, parameters)
-    octahedron = Mesh(_OCTAHEDRON_VERTICES, _OCTAHEDRON_FACES, format="warm-up")
-    slice_input(octahedron, SliceParameters(layers=_WARM_LAYERS))
+    if kind != "mesh":
+        points = _warm_cloud(_WARM_POINTS)
+        runs = [SliceParameters(layers=_WARM_LAYERS, method=cast(Method, m)) for m in METHODS]
+        runs += [SliceParameters(layers=_WARM_LAYERS, contour=cast(Contour, c)) for c in CONTOURS]
+        for parameters in runs:
+            slice_point_cloud(points, parameters)
+    if kind != "cloud":
+        octahedron = Mesh(_OCTAHEDRON_VERTICES, _OCTAHEDRON_FACES, format="warm-up")
+        slice_input(octahedron, SliceParameters(layers=_WARM_LAYERS))
     after = _counts()
     return KernelReport(
         seconds=time.perf_counter() - started,

@@ -81,3 +81,29 @@ def test_first_slice_says_it_compiles_and_the_second_says_nothing(tmp_path: Path
     assert second.returncode == 0, second.stderr
     assert "compil" not in second.stderr, second.stderr
     assert second.stderr.splitlines()[-1].startswith("slicer: 5 layers")
+
+
+OCTAHEDRON_OBJ = """v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1
+f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6
+"""
+
+
+def test_a_first_mesh_slice_compiles_the_mesh_kernels_only(tmp_path: Path) -> None:
+    mesh = tmp_path / "octahedron.obj"
+    mesh.write_text(OCTAHEDRON_OBJ)
+    cache = tmp_path / "numba"
+    argv = ("slice", str(mesh), "-o", str(tmp_path / "r.json"), "--layers", "4")
+
+    first = slicer(cache, *argv)
+    assert first.returncode == 0, first.stderr
+    lines = first.stderr.splitlines()
+    assert lines[0].startswith(NOTICE) and lines[1].startswith("slicer: compiled the kernels in ")
+    assert {name.split(".")[0] for name in indexed_kernels(cache)} == {
+        "_chain_kernel",
+        "_ring_kernel",
+    }, "no cloud pipeline kernel is compiled for a mesh"
+
+    second = slicer(cache, *argv)
+    assert second.returncode == 0, second.stderr
+    assert "slicer: compil" not in second.stderr, second.stderr
+    assert second.stderr.splitlines()[-1].startswith("slicer: 4 layers")

@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     """
     from slicer_core.export import ExportOptions, source_of
     from slicer_core.io import load_input
+    from slicer_core.mesh import Mesh
     from slicer_core.slicing import slice_input
 
     parameters = _parameters(args)
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         loaded = load_input(args.file, format=args.format, as_points=parameters.as_points)
         read_seconds = time.perf_counter() - started
 
-        warm_if_cold(stderr, quiet=args.quiet)
+        warm_if_cold(stderr, quiet=args.quiet, mesh=isinstance(loaded, Mesh))
         bar = ProgressBar(stderr, enabled=not args.quiet)
         started = time.perf_counter()
         try:
@@ -223,17 +224,20 @@ def print_warnings(warnings: tuple[str, ...], stream: TextIO) -> None:
         print(f"slicer: ... and {len(warnings) - _MAX_WARNINGS} more warnings", file=stream)
 
 
-def warm_if_cold(stream: TextIO, *, quiet: bool) -> None:
-    """Compile every kernel first when numba's cache lacks one (the first slice after an
-    install or upgrade), saying so once on ``stream`` (unless ``quiet``) with the time it
-    took; with a warm cache do nothing and say nothing.
+def warm_if_cold(stream: TextIO, *, quiet: bool, mesh: bool = False) -> None:
+    """Compile the kernels a slice of this kind of input (a ``mesh``, or a cloud) uses
+    first when numba's cache lacks one (the first slice of the kind after an install or
+    upgrade), saying so once on ``stream`` (unless ``quiet``) with the time it took;
+    with a warm cache do nothing and say nothing.
 
-    All of them, not only those this slice needs: then every later slice, whatever its
-    options, starts warm.
+    All those of the kind, not only those this slice's options reach: then every later
+    slice of the kind starts warm. Only those of the kind: a mesh slice (a few kernels)
+    does not wait a minute for the cloud pipeline's.
     """
-    from slicer_core.kernels import cache_is_cold, warm_up
+    from slicer_core.kernels import Kind, cache_is_cold, warm_up
 
-    if not cache_is_cold():
+    kind: Kind = "mesh" if mesh else "cloud"
+    if not cache_is_cold(kind):
         return
     if not quiet:
         print(
@@ -241,7 +245,7 @@ def warm_if_cold(stream: TextIO, *, quiet: bool) -> None:
             file=stream,
             flush=True,
         )
-    report = warm_up()
+    report = warm_up(kind)
     if not quiet:
         print(
             f"slicer: compiled the kernels in {report.seconds:.1f} s; later runs load them "

@@ -9,7 +9,9 @@ Run from the repository root, with ``nice``, once::
 1. ``compile``: each kernel's compile time (exclusive: without the kernels compiled while
    it was typed), from ``compile_probe`` running ``slicer_core.kernels.warm_up()``.
 2. ``cli``: ``slicer slice bunny.ply`` with the empty cache, then again (warm), wall and
-   CPU seconds. Target: the first <= 10 s (21.6 s at 44d074f).
+   CPU seconds. Target: the first <= 10 s (21.6 s at 44d074f). bunny.ply has faces: a
+   mesh, which compiles the mesh kernels only; then the same with ``--as-points`` (its
+   35947 vertices as a cloud: the cloud pipeline's kernels), with a cache of its own.
 3. ``service``: ``slicer serve`` with the empty cache: seconds from the start to
    ``/readyz`` 200 (target <= 60 s), then ``--jobs`` jobs of 1M points / 200 layers one
    after the other: the first job's running time against the tenth's (target: no longer).
@@ -112,12 +114,13 @@ def compile_table(scratch: Path) -> None:
     )
 
 
-def cli(scratch: Path, bunny: Path) -> None:
+def cli(scratch: Path, bunny: Path, *extra: str) -> None:
     """The first ``slicer slice`` with an empty cache, then the second."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(scratch / "cli-cache")}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(scratch / f"cli-cache{'-'.join(extra)}")}
     slicer = Path(sys.executable).with_name("slicer")
-    command = [str(slicer), "slice", str(bunny), "-o", str(scratch / "bunny.json")]
-    print(f"\n2. CLI: {' '.join(command[1:3])} -o ... (empty NUMBA_CACHE_DIR)")
+    command = [str(slicer), "slice", str(bunny), *extra, "-o", str(scratch / "bunny.json")]
+    shown = " ".join([*command[1:3], *extra])
+    print(f"\n2. CLI: {shown} -o ... (empty NUMBA_CACHE_DIR)")
     runs = []
     for label in ("first (cold)", "second (warm)"):
         before = load()
@@ -240,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.skip_cli:
             bunny = DATA / "bunny.ply"
             if bunny.is_file():
-                cli(scratch, bunny)
+                cli(scratch, bunny)  # a mesh (it has faces): the mesh kernels only
+                cli(scratch, bunny, "--as-points")  # its vertices: the cloud pipeline's
             else:
                 print(f"\n2. CLI: skipped, {bunny} not found")
         if not args.skip_service:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -123,3 +126,58 @@ def test_report_summary_says_what_was_done() -> None:
 def test_warm_up_is_deterministic_input() -> None:
     """The warm-up cloud is seeded: the same points every time."""
     assert np.array_equal(kernels._warm_cloud(60), kernels._warm_cloud(60))
+
+
+MESH_FILES = ("bunny.ply", "cat.off", "fertility.off", "featuretype.stl", "teapot.obj")
+# Run in a process of its own with an empty numba cache: a mesh warm-up compiles the mesh
+# kernels only, after which mesh slices compile nothing more and the cloud kind is cold.
+_MESH_ONLY = """
+import sys
+from numba.core import event
+from slicer_core import kernels
+from slicer_core.io import load_input
+from slicer_core.parameters import SliceParameters
+from slicer_core.slicing import slice_input
+
+report = kernels.warm_up("mesh")
+assert not kernels.cache_is_cold("mesh"), "the mesh warm-up left a mesh kernel cold"
+compiled = []
+class Names(event.Listener):
+    def on_start(self, e):
+        compiled.append(e.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, e):
+        pass
+names = Names()
+event.register("numba:compile", names)
+for path in sys.argv[1:]:
+    mesh = load_input(path)
+    assert type(mesh).__name__ == "Mesh", path
+    slice_input(mesh, SliceParameters())
+event.unregister("numba:compile", names)
+print(report.compiled, kernels.cache_is_cold("cloud"), sorted(set(compiled)))
+"""
+
+
+@pytest.mark.timeout(1200)
+def test_a_mesh_warm_up_compiles_the_mesh_kernels_only(tmp_path: Path, shared_data: Path) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    files = [str(shared_data / name) for name in MESH_FILES]
+    done = subprocess.run(
+        [sys.executable, "-c", _MESH_ONLY, *files],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    compiled, cloud_cold, after = done.stdout.split(" ", 2)
+    assert after.strip() == "[]", f"mesh slices compiled after the mesh warm-up: {after}"
+    assert cloud_cold == "True", "the cloud pipeline's kernels are not compiled for a mesh"
+    mesh_kernels = {
+        f"{d.py_func.__module__.rsplit('.', 1)[-1]}.{d.py_func.__qualname__}"
+        for d in kernels.kernel_dispatchers("mesh")
+    }
+    indexed = {p.name.rsplit("-", 1)[0] for p in (tmp_path / "numba").rglob("*.nbi")}
+    assert indexed == mesh_kernels, "the cache holds the mesh kernels, and only those"
+    assert int(compiled) >= 1, "the warm-up compiled (the cache was empty)"
