@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 
 import numpy as np
 import shapely
@@ -130,9 +131,8 @@ def layer_sections(
     labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
     order = np.argsort(labels, kind="stable")
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-        parts = _curves_apart(projected, group, radii, spacing, on_edge, params)
-        if parts is None:
-            parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH)
+        apart = partial(_curves_apart, projected, group, radii, spacing, on_edge, params)
+        parts = _trace_class(projected, group, radii, on_edge, params, SPLIT_DEPTH, apart)
         curves = _open_curves(projected, group, spacing, radii, parts, params, where)
         if curves:
             open_contours.extend(curves)
@@ -204,13 +204,19 @@ def _curves_apart(
     sizes = np.bincount(labels)
     if np.count_nonzero(sizes >= max(6, APART_PART * len(group))) < 2:
         return None  # one curve and some strays: the class stands as it is
-    # (the parts' open pieces are left out of the closed share and the depth check)
+    # Parts are traced largest first, and the split given up as soon as the open ones
+    # hold more than the share it may leave open.
     order = np.argsort(labels, kind="stable")
-    parts = []
-    for part in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
-        parts.extend(_trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH))
-    closed = sum(len(members) for members, traced in parts if traced.closed)
-    if closed < APART_CLOSED * len(group) or _misses_points(projected, group, parts, params):
+    pieces = sorted(np.split(order, np.flatnonzero(np.diff(labels[order])) + 1), key=len)
+    parts: list[tuple[NDArray[np.intp], TracedRing]] = []
+    left_open = 0
+    for part in reversed(pieces):
+        traced_part = _trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH)
+        left_open += sum(len(m) for m, traced in traced_part if not traced.closed)
+        parts.extend(traced_part)
+        if left_open > (1.0 - APART_CLOSED) * len(group):
+            return None
+    if _misses_points(projected, group, parts, params):
         return None
     wide = APART_WIDTH * params.point_spacing
     rings = []
@@ -512,6 +518,7 @@ def _trace_class(
     on_edge: NDArray[np.bool_],
     params: ResolvedParameters,
     depth: int,
+    apart: Callable[[], list[tuple[NDArray[np.intp], TracedRing]] | None] | None = None,
 ) -> list[tuple[NDArray[np.intp], TracedRing]]:
     """Trace one class; with local radii, look again at classes that hide a second curve.
 
@@ -543,6 +550,12 @@ def _trace_class(
         )
 
     traced = walk(params.cluster_distance)
+    # Where the walk fails or leaves points deep inside, the class may be several
+    # curves side by side: ``apart`` (the top class's ``_curves_apart``) splits it.
+    if apart is not None and not traced.closed:
+        split, apart = apart(), None  # (tried once)
+        if split is not None:
+            return split
     # The class holds together by its points' own radii: where the walk fails, it may
     # step as far as its sparsest point's radius (a sparse stretch beside a dense one).
     widest = _reach(radii, members, params)
@@ -559,6 +572,9 @@ def _trace_class(
         inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
         if len(inner) <= INNER_WALL_SHARE * len(members):
             return [(members, traced)]
+        split = apart() if apart is not None else None
+        if split is not None:
+            return split
         walls = [
             (part, ring)
             for part, ring in _trace_subclasses(projected, inner, radii, on_edge, params, depth)
