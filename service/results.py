@@ -12,6 +12,7 @@ from __future__ import annotations
 import datetime as dt
 import gzip
 import hashlib
+import threading
 from functools import lru_cache
 from typing import Any
 
@@ -73,8 +74,21 @@ def export_bytes(
     return export_named(name).write(load_result(storage, key), options)
 
 
-@lru_cache(maxsize=2)  # a 1M-point cloud is 24 MB placed: two jobs' clouds at most
+_LOADING_POINTS = threading.Lock()
+
+
 def load_layer_points(
+    storage: ObjectStore, input_key: str, input_format: str, as_points: bool, result_key: str
+) -> LayerPoints | None:
+    """`_load_layer_points`, one load at a time: requests for several layers of a job that
+    is not cached yet (a viewer's slider moving) wait for one read instead of each
+    reading and placing the whole input."""
+    with _LOADING_POINTS:
+        return _load_layer_points(storage, input_key, input_format, as_points, result_key)
+
+
+@lru_cache(maxsize=2)  # a 1M-point cloud is 24 MB placed: two jobs' clouds at most
+def _load_layer_points(
     storage: ObjectStore, input_key: str, input_format: str, as_points: bool, result_key: str
 ) -> LayerPoints | None:
     """The points of each layer of the result stored under ``result_key``, read from the

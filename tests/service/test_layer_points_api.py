@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from service import results
 from service.api.routes.points import MAX_LIMIT
 from tests.service.conftest import Live, live_server, server_settings
 from tests.service.test_api import assert_problem
@@ -21,11 +23,11 @@ BOB = {"Authorization": "Bearer bob-key"}
 PARAMETERS = '{"layers": 5, "units": "cm", "scale": 2, "build_direction": [0, 1, 0]}'
 
 
-def lumpy_tube(path: Path, *, seed: int = 4) -> NDArray[np.float64]:
+def lumpy_tube(path: Path, *, seed: int = 4, points: int = 4000) -> NDArray[np.float64]:
     """A seeded wavy tube along +y (radius about 1.5 cm, 6 cm long) off the origin, as XYZ."""
     rng = np.random.default_rng(seed)
-    angles = rng.uniform(0.0, 2.0 * np.pi, 4000)
-    along = rng.uniform(0.0, 6.0, 4000)
+    angles = rng.uniform(0.0, 2.0 * np.pi, points)
+    along = rng.uniform(0.0, 6.0, points)
     radius = 1.5 + 0.2 * np.sin(3 * angles)
     cloud = np.column_stack([3 + radius * np.cos(angles), 1 + along, -2 + radius * np.sin(angles)])
     np.savetxt(path, cloud, fmt="%.6f")
@@ -196,3 +198,18 @@ def test_unfinished_mesh_deleted_and_removed_jobs(tmp_path: Path) -> None:
         assert_problem(live.client.get(url), 410)
         assert live.client.delete(f"/v1/jobs/{job_id}").status_code == 204
         assert_problem(live.client.get(url), 404)
+
+
+def test_layers_asked_at_once_read_the_input_once(served: tuple[Live, Path, str]) -> None:
+    """A slider moving over a job not cached yet: every layer at once, one read of the
+    (80 000-point) input, the others wait for it (the server runs in this process)."""
+    live, path, _ = served
+    big = path.with_name("big.xyz")
+    lumpy_tube(big, seed=5, points=80_000)
+    job_id = live.submit(big, '{"layers": 6, "units": "cm"}', headers=ALICE).json()["id"]
+    assert live.wait(job_id, headers=ALICE, timeout=300)["status"] == "succeeded"
+    before = results._load_layer_points.cache_info().misses
+    with ThreadPoolExecutor(6) as pool:
+        bodies = list(pool.map(lambda index: get_points(live, job_id, index), range(6)))
+    assert results._load_layer_points.cache_info().misses == before + 1
+    assert sum(body["total"] for body in bodies) >= 80_000

@@ -3,6 +3,9 @@
 The result document has only each layer's point count; this route reads the job's stored
 input again (as the worker read it) and gives the layer's slab of it, placed as the slice
 placed it (units, scale, build direction, bed), so the points overlay the contours exactly.
+The first request of a job reads and places its whole input (a million points: about 3 s
+at load 14, beside 9 s for the slice plan itself); the placed cloud of the last two jobs
+is cached, so moving through the layers costs only the slab's JSON.
 A mesh is cut exactly, not sliced as points: its jobs get 409 (submit with ``as_points``
 to slice a mesh's vertices as a cloud, whose layers have points).
 """
@@ -31,7 +34,7 @@ from service.store import JobRecord
 
 router = APIRouter(prefix="/jobs", tags=["results"])
 
-DEFAULT_LIMIT = 20_000  # a bunny layer of 1M points: ~0.5 MB of JSON, drawn in ~0.1 s
+DEFAULT_LIMIT = 20_000  # about 0.8 MB of JSON (full-precision doubles), made in ~0.1 s
 MAX_LIMIT = 200_000
 
 Limit = Annotated[
