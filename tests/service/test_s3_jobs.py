@@ -12,7 +12,14 @@ from tests.service.s3 import S3Server
 from tests.service.test_api import assert_problem
 from tests.service.test_hardening import race_delete_with_reads
 
-RESULT_PATHS = ["result", "result.svg", "result.cli", "result.3mf", "layers/1.svg"]
+RESULT_PATHS = [
+    "result",
+    "result.svg",
+    "result.cli",
+    "result.3mf",
+    "layers/1.svg",
+    "layers/1/points",
+]
 
 
 def without_timing(document: dict[str, Any]) -> dict[str, Any]:
