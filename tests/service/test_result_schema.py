@@ -68,7 +68,8 @@ def test_the_result_route_documents_the_same_model() -> None:
 
 
 def test_binary_results_are_declared_as_binary_strings() -> None:
-    """Each result route's 200: the JSON is the result model, every other format bytes."""
+    """Each result route's 200: the JSON is the result model (a layer's points their own
+    model), every other format bytes."""
     document = json.loads(openapi.DEFAULT_PATH.read_text())
     binary = {"type": "string", "format": "binary"}
     routes = {
@@ -85,12 +86,16 @@ def test_binary_results_are_declared_as_binary_strings() -> None:
     for path, content in routes.items():
         for media_type, declared in content.items():
             media_types.add(media_type)
-            expected = _DOCUMENT if media_type == "application/json" else binary
+            expected = _JSON.get(path, _DOCUMENT) if media_type == "application/json" else binary
             assert declared == {"schema": expected}, (path, media_type)
     assert {"image/svg+xml", "text/plain", "model/3mf", "application/zip"} <= media_types
 
 
 _DOCUMENT = {"$ref": "#/components/schemas/ResultDocument"}
+# the JSON of the routes that are not the result document
+_JSON = {
+    "/v1/jobs/{job_id}/layers/{index}/points": {"$ref": "#/components/schemas/LayerPointsPublic"}
+}
 
 
 def test_the_parameters_part_has_its_own_schema() -> None:
