@@ -11,6 +11,9 @@ a cloud slice the whole cloud pipeline's (a minute).
 from __future__ import annotations
 
 import importlib
+import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Literal, cast
@@ -77,24 +80,32 @@ class KernelReport:
         (both 0 when they were already in memory).
     cache_dir : str
         Where the compiled kernels are kept.
+    by_second_process : int
+        Of ``compiled``, those compiled by a second process at the same time.
     """
 
     seconds: float
     compiled: int
     loaded: int
     cache_dir: str
+    by_second_process: int = 0
 
     def summary(self) -> str:
         """One line for a log or the terminal."""
+        took = f"in {self.seconds:.1f} s"
         if self.compiled:
-            done = f"compiled {self.compiled} kernels"
+            notes = []
+            if self.by_second_process:
+                notes.append(f"{self.by_second_process} of them by a second process")
             if self.loaded:
-                done += f" (and loaded {self.loaded} from the cache)"
+                notes.append(f"loaded {self.loaded} from the cache")
+            done = f"compiled {self.compiled} kernels {took}"
+            done += f" ({', '.join(notes)})" if notes else ""
         elif self.loaded:
-            done = f"loaded {self.loaded} kernels from the cache"
+            done = f"loaded {self.loaded} kernels from the cache {took}"
         else:
-            done = "kernels already loaded"
-        return f"{done} in {self.seconds:.1f} s; cache {self.cache_dir}"
+            done = f"kernels already loaded {took}"
+        return f"{done}; cache {self.cache_dir}"
 
 
 def kernel_dispatchers(kind: Kind | None = None) -> list[Any]:
@@ -151,7 +162,7 @@ def _counts() -> tuple[int, int]:
     return compiled, loaded
 
 
-def warm_up(kind: Kind | None = None) -> KernelReport:
+def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> KernelReport:
     """Compile or load every kernel a slice of ``kind`` (None: of either kind) uses, by
     slicing a small seeded cloud, or mesh.
 
@@ -159,6 +170,11 @@ def warm_up(kind: Kind | None = None) -> KernelReport:
     with each projection method and each contour option, and an octahedron as a mesh,
     so that every kernel is called from Python with the argument types a real slice
     passes (numba compiles one machine code per type signature).
+
+    With a cold cache for clouds and two CPUs or more (or ``second_process=True``), a
+    second process compiles the late stages' kernels meanwhile (`compile_second_part`),
+    into the same disk cache, from which this one then loads them: numba compiles on
+    one thread. It is stopped when this one is done (which never waits for it).
     """
     from slicer_core.mesh import Mesh
     from slicer_core.parameters import CONTOURS, METHODS, Contour, Method, SliceParameters
@@ -167,22 +183,86 @@ def warm_up(kind: Kind | None = None) -> KernelReport:
 
     started = time.perf_counter()
     before = _counts()
-    if kind != "mesh":
-        points = _warm_cloud(_WARM_POINTS)
-        runs = [SliceParameters(layers=_WARM_LAYERS, method=cast(Method, m)) for m in METHODS]
-        runs += [SliceParameters(layers=_WARM_LAYERS, contour=cast(Contour, c)) for c in CONTOURS]
-        for parameters in runs:
-            slice_point_cloud(points, parameters)
-    if kind != "cloud":
-        octahedron = Mesh(_OCTAHEDRON_VERTICES, _OCTAHEDRON_FACES, format="warm-up")
-        slice_input(octahedron, SliceParameters(layers=_WARM_LAYERS))
+    if second_process is None:
+        second_process = kind != "mesh" and _cpus() >= 2 and cache_is_cold("cloud")
+    second = _start_second_part() if second_process else None
+    try:
+        if kind != "mesh":
+            points = _warm_cloud(_WARM_POINTS)
+            runs = [SliceParameters(layers=_WARM_LAYERS, method=cast(Method, m)) for m in METHODS]
+            # the crust run last: its kernels are the second process's
+            runs += [
+                SliceParameters(layers=_WARM_LAYERS, contour=cast(Contour, c)) for c in CONTOURS
+            ]
+            for parameters in runs:
+                slice_point_cloud(points, parameters)
+        if kind != "cloud":
+            octahedron = Mesh(_OCTAHEDRON_VERTICES, _OCTAHEDRON_FACES, format="warm-up")
+            slice_input(octahedron, SliceParameters(layers=_WARM_LAYERS))
+    finally:
+        by_second = _stop_second_part(second)
     after = _counts()
     return KernelReport(
         seconds=time.perf_counter() - started,
-        compiled=after[0] - before[0],
+        compiled=after[0] - before[0] + by_second,
         loaded=after[1] - before[1],
         cache_dir=cache_dir(),
+        by_second_process=by_second,
     )
+
+
+def compile_second_part() -> None:
+    """Compile (or load) the kernels of the late stages, printing the count compiled so far
+    after each step (one line each, flushed: a process stopped midway has said it).
+
+    What the second process of `warm_up` runs: the accuracy distances (every slice
+    measures them at its end; the costliest kernel to compile), then a slice with
+    crust contours (the last run of `warm_up`), whose first stages it loads from the
+    cache once the first process has compiled them.
+    """
+    from slicer_core.accuracy import distances_to_segments
+    from slicer_core.parameters import SliceParameters
+    from slicer_core.pipeline import slice_point_cloud
+
+    before = _counts()[0]
+    points = _warm_cloud(_WARM_POINTS)
+    xy = np.ascontiguousarray(points[:, :2])
+    distances_to_segments(xy, xy[:-1], xy[1:])
+    print(_counts()[0] - before, flush=True)
+    slice_point_cloud(points, SliceParameters(layers=_WARM_LAYERS, contour="crust"))
+    print(_counts()[0] - before, flush=True)
+
+
+_SECOND_PART = "from slicer_core.kernels import compile_second_part; compile_second_part()"
+
+
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _start_second_part() -> subprocess.Popen[str] | None:
+    """`compile_second_part` in a new Python process (same environment: same cache)."""
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", _SECOND_PART],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+    except OSError:  # no second process: this one compiles everything
+        return None
+
+
+def _stop_second_part(process: subprocess.Popen[str] | None) -> int:
+    """End the second process (its work is all done here by now); what it compiled."""
+    if process is None:
+        return 0
+    if process.poll() is None:
+        process.kill()  # numba writes each cache file whole (a rename): none is left torn
+    output, _ = process.communicate()
+    counts = [int(line) for line in output.split() if line.isdigit()]
+    return counts[-1] if counts else 0
 
 
 def _warm_cloud(n: int) -> np.ndarray[Any, np.dtype[np.float64]]:

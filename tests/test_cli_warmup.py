@@ -48,6 +48,8 @@ def test_warmup_fills_an_empty_cache_then_only_loads(tmp_path: Path) -> None:
     assert first.returncode == 0, first.stderr
     assert first.stdout.startswith("slicer: compiled "), first.stdout
     assert " kernels in " in first.stdout and str(cache) in first.stdout
+    if len(os.sched_getaffinity(0)) >= 2:
+        assert " of them by a second process" in first.stdout, "two CPUs: two processes compile"
     assert "compiling the slicing kernels" in first.stderr
     names = {
         f"{d.py_func.__module__.rsplit('.', 1)[-1]}.{d.py_func.__qualname__}"

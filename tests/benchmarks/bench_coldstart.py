@@ -76,6 +76,20 @@ def cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def session_cpu_seconds(session: int) -> float:
+    """CPU seconds of the live processes of a session, with their waited-for children's."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        if int(fields[3]) == session:  # stat field 6 (fields[0] is field 3, the state)
+            total += sum(int(f) for f in fields[11:15])  # utime stime cutime cstime
+    return total / tick
+
+
 def timed(command: list[str], env: dict[str, str]) -> tuple[float, float, str]:
     """Run ``command``; (wall seconds, CPU seconds of it and its children, stderr)."""
     before = cpu_seconds()
@@ -174,11 +188,13 @@ def service(scratch: Path, jobs: int, points: int, layers: int) -> None:
                 raise RuntimeError("slicer serve ended")
             time.sleep(0.1)
         ready = time.perf_counter() - started
+        cpu = session_cpu_seconds(process.pid)
         assert first_answer is not None
         verdict = "met" if ready <= READY_TARGET_S else "MISSED"
         print(
             f"   first answer after {first_answer[0]:.1f} s ({first_answer[1]}); /readyz 200 "
-            f"after {ready:.1f} s ({load()}); target <= {READY_TARGET_S:g} s: {verdict}"
+            f"after {ready:.1f} s wall, {cpu:.1f} s CPU of its processes ({load()}); "
+            f"target <= {READY_TARGET_S:g} s: {verdict}"
         )
         print(f"   {jobs} jobs, one after the other: {points} points of {source}, {layers} layers")
         durations = []

@@ -121,6 +121,13 @@ def test_report_summary_says_what_was_done() -> None:
     assert compiled.summary() == "compiled 80 kernels in 12.3 s; cache /c"
     assert loaded.summary() == "loaded 80 kernels from the cache in 0.5 s; cache /c"
     assert in_memory.summary().startswith("kernels already loaded in 0.0 s")
+    both = kernels.KernelReport(
+        seconds=9.87, compiled=80, loaded=20, cache_dir="/c", by_second_process=30
+    )
+    assert both.summary() == (
+        "compiled 80 kernels in 9.9 s (30 of them by a second process, loaded 20 from the "
+        "cache); cache /c"
+    )
 
 
 def test_warm_up_is_deterministic_input() -> None:
