@@ -83,6 +83,9 @@ def big_cloud(args: argparse.Namespace, root: Path, redis_url: str) -> None:
             for _ in range(workers):
                 stack.enter_context(worker_process(farm))
             live = stack.enter_context(live_server(farm.settings(**overrides)))
+            # the upload of a big cloud (and its check) outlasts the test client's 30 s
+            # on a loaded machine
+            live.client.timeout = httpx.Timeout(args.timeout)
             times = run_job(live, cloud, parameters, timeout=args.timeout)
         print(
             f"{workers} worker process(es): {times['run']:.1f} s from submission to succeeded "
