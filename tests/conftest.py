@@ -90,6 +90,21 @@ def _check_written_results_of_test(request: pytest.FixtureRequest) -> Iterator[N
         _RESULTS.check_tree(folder)
 
 
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    """In a pytest-xdist worker: hand what it checked to the controller, which reports it."""
+    output = getattr(session.config, "workeroutput", None)
+    if output is not None:
+        output["result_digests"] = dict(_RESULTS.digests)
+        output["result_seconds"] = _RESULTS.seconds
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node: Any, error: object) -> None:
+    """pytest-xdist: a worker finished; count its checked documents in the controller's."""
+    output = getattr(node, "workeroutput", {})
+    _RESULTS.merge(output.get("result_digests", {}), output.get("result_seconds", 0.0))
+
+
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     """How many result documents were checked, so a silent check shows as 0."""
     terminalreporter.write_line(

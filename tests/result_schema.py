@@ -100,7 +100,7 @@ class ResultChecker:
     """Checks each distinct result document once; counts what it checked."""
 
     seen: dict[tuple[str, int, int], None] = field(default_factory=dict)
-    digests: set[str] = field(default_factory=set)
+    digests: dict[str, int] = field(default_factory=dict)  # sha256 -> size in bytes
     documents: int = 0
     bytes: int = 0
     seconds: float = 0.0
@@ -121,9 +121,19 @@ class ResultChecker:
             check_document(document, where)
         finally:
             self.seconds += time.perf_counter() - started
-        self.digests.add(digest)
+        self._count(digest, len(body))
+
+    def merge(self, digests: dict[str, int], seconds: float) -> None:
+        """Add what another process's checker checked (a pytest-xdist worker's)."""
+        for digest, size in digests.items():
+            if digest not in self.digests:
+                self._count(digest, size)
+        self.seconds += seconds
+
+    def _count(self, digest: str, size: int) -> None:
+        self.digests[digest] = size
         self.documents += 1
-        self.bytes += len(body)
+        self.bytes += size
 
     def check_tree(self, root: Path) -> None:
         """Check every result document file under ``root`` not checked as it is now."""

@@ -689,6 +689,7 @@ class _SlowStart(Supervisor):
         super()._launch(record)
 
 
+@pytest.mark.load
 def test_a_slow_job_start_on_a_loaded_machine_never_retries_the_live_attempt(
     tmp_path: Path,
 ) -> None:

@@ -33,6 +33,7 @@ def worker_pid(live: Live, job_id: str) -> int:
         store.close()
 
 
+@pytest.mark.load
 def test_kill_9_of_the_job_process_is_retried(live: Live, cloud: Path) -> None:
     job = live.submit(cloud, '{"layers": 12}', hook="slow:0.15").json()
     live.wait(job["id"], lambda j: j["status"] == "running" and j["progress"]["layers_done"] >= 2)
@@ -52,6 +53,7 @@ def test_a_job_that_kills_itself_fails_after_max_attempts(live: Live, cloud: Pat
     assert "killed by SIGKILL on attempt 3" in done["error"]["detail"]
 
 
+@pytest.mark.load
 @pytest.mark.parametrize("hook", ["slow:0.2", "slow:30"], ids=["cooperative", "terminated"])
 def test_cancel_of_a_running_job_lands_within_2_s(live: Live, cloud: Path, hook: str) -> None:
     job = live.submit(cloud, '{"layers": 40}', hook=hook).json()
@@ -154,6 +156,7 @@ def process_group_alive(pgid: int) -> bool:
     return True
 
 
+@pytest.mark.load
 def test_kill_9_of_the_whole_server_then_restart_completes_the_job(
     tmp_path: Path, cloud: Path
 ) -> None:
@@ -185,6 +188,7 @@ def test_kill_9_of_the_whole_server_then_restart_completes_the_job(
         assert result.status_code == 200 and len(result.json()["layers"]) == 12
 
 
+@pytest.mark.load
 def test_an_orphaned_attempt_never_overwrites_a_later_one(tmp_path: Path, cloud: Path) -> None:
     data_dir, port = tmp_path / "data", free_port()
     url = f"http://127.0.0.1:{port}"

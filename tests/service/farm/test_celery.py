@@ -39,6 +39,7 @@ def embedded_results(tmp_path: Path, cloud: Path, parameters: list[str]) -> list
     return documents
 
 
+@pytest.mark.load
 def test_lifecycle_through_celery_equals_the_embedded_pool(
     tmp_path: Path, farm: Farm, cloud: Path
 ) -> None:
@@ -73,6 +74,7 @@ def test_of_two_deliveries_one_claims_the_job(farm: Farm, cloud: Path) -> None:
         store.close()
 
 
+@pytest.mark.load
 def test_kill_9_of_a_worker_mid_job_completes_on_the_other(farm: Farm, cloud: Path) -> None:
     farm.split_layers = 1000  # one task, in a job process of one worker
     with (

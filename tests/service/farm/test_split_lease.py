@@ -14,6 +14,7 @@ from tests.service.farm.servers import Redis
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.load
 def test_parts_waiting_behind_another_job_do_not_lose_their_lease(farm: Farm, cloud: Path) -> None:
     # one worker process: while it runs the whole job (4 s, twice the lease), the split
     # job's remaining parts wait in the broker and nothing of that attempt is running
@@ -26,6 +27,7 @@ def test_parts_waiting_behind_another_job_do_not_lose_their_lease(farm: Farm, cl
         assert [job["attempts"] for job in done] == [1, 1], done
 
 
+@pytest.mark.load
 def test_parts_lost_with_the_broker_are_retried(farm: Farm, redis: Redis, cloud: Path) -> None:
     with worker_process(farm, concurrency=1), live_server(farm.settings()) as live:
         split = live.submit(cloud, '{"layers": 15}', hook="slow:0.3").json()
