@@ -30,6 +30,7 @@ KERNEL_MODULES = (
     "slicer_core._crust_kernel",
     "slicer_core._chain_kernel",
     "slicer_core.classify",
+    "slicer_core.tangents",
     "slicer_core.projection",
 )
 
@@ -196,6 +197,9 @@ def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> 
             ]
             for parameters in runs:
                 slice_point_cloud(points, parameters)
+            # two walls closer than r, in layers thinner than the spacing: the split
+            # of a class along its curves, and its check for points left inside
+            slice_point_cloud(_warm_walls(_WARM_POINTS), SliceParameters(layer_thickness=0.01))
         if kind != "cloud":
             octahedron = Mesh(_OCTAHEDRON_VERTICES, _OCTAHEDRON_FACES, format="warm-up")
             slice_input(octahedron, SliceParameters(layers=_WARM_LAYERS))
@@ -208,6 +212,22 @@ def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> 
         loaded=after[1] - before[1],
         cache_dir=cache_dir(),
         by_second_process=by_second,
+    )
+
+
+def _warm_walls(n: int) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """``(n, 3)`` seeded samples of a thin-walled tube (radii 1 and 0.9, height 1).
+
+    Its two faces run closer than the classes' radius r, so its sections go through
+    the split of a class along its curves (``sections._curves_apart``: tangents,
+    classes that do not join across a curve, the check for points left inside),
+    which the tube of `_warm_cloud` does not reach.
+    """
+    rng = np.random.default_rng(1)
+    angles = rng.uniform(0.0, 2.0 * np.pi, n)
+    radius = np.where(rng.random(n) < 0.5, 1.0, 0.9)
+    return np.column_stack(
+        [radius * np.cos(angles), radius * np.sin(angles), rng.uniform(0.0, 1.0, n)]
     )
 
 

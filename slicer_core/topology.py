@@ -12,9 +12,20 @@ from numpy.typing import NDArray
 from slicer_core import _ring_kernel
 
 
+def _kernel_array(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``values`` as a writeable C-contiguous float64 array, copied only when needed.
+
+    numba compiles one machine code per argument type, and a read-only array (a
+    frozen contour's points) is another type: one layout keeps one specialisation,
+    the one the warm-up compiles.
+    """
+    array = np.ascontiguousarray(values, dtype=np.float64)
+    return array if array.flags.writeable else array.copy()
+
+
 def signed_area(ring: NDArray[np.float64]) -> float:
     """Shoelace area of an implicitly closed ring, ``(L, 2)``: positive when counter-clockwise."""
-    return float(_ring_kernel.ring_area(np.ascontiguousarray(ring, dtype=np.float64)))
+    return float(_ring_kernel.ring_area(_kernel_array(ring)))
 
 
 def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -23,7 +34,7 @@ def points_in_ring(points: NDArray[np.float64], ring: NDArray[np.float64]) -> ND
     Points on the ring may come out either way.
     """
     inside: NDArray[np.bool_] = _ring_kernel.points_inside(
-        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(ring, dtype=np.float64)
+        _kernel_array(points), _kernel_array(ring)
     )
     return inside
 
