@@ -78,9 +78,11 @@ class Live:
         job_id: str,
         until: Callable[[dict[str, Any]], bool] = lambda job: job["status"] in FINISHED,
         *,
-        timeout: float = 30.0,
+        timeout: float = 300.0,
         headers: dict[str, str] | None = None,
     ) -> dict[str, Any]:
+        # The timeout only bounds a hang: a job queued behind others on a loaded CI
+        # machine (load 20) took over 30 s to start, and no test passes by waiting less.
         deadline = time.monotonic() + timeout
         while True:
             job: dict[str, Any] = self.client.get(f"/v1/jobs/{job_id}", headers=headers).json()
