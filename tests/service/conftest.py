@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
+import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -19,6 +21,9 @@ import uvicorn
 from service.cli.serve import uvicorn_options
 from service.main import create_app
 from service.settings import Settings
+from service.storage.keys import input_key
+from service.storage.local import LocalStore
+from service.store import JobStore
 from tests.service.s3 import S3Server, s3_server
 
 FINISHED = {"succeeded", "failed", "cancelled"}
@@ -45,6 +50,33 @@ def server_settings(data_dir: Path, **overrides: Any) -> Settings:
         **overrides,
     }
     return Settings(**values)
+
+
+def enqueue(
+    store: JobStore,
+    layout: LocalStore,
+    cloud: Path,
+    *,
+    layers: int = 4,
+    hook: str | None = None,
+    points: int = 0,
+) -> str:
+    """Queue a job of ``cloud`` straight in the store (no HTTP); return its id."""
+    job_id = uuid.uuid4().hex
+    target = input_key(job_id, cloud.suffix)
+    layout.put(target, cloud.read_bytes())
+    store.create(
+        id=job_id,
+        parameters=json.dumps({"layers": layers}),
+        test_hook=hook,
+        input_path=target,
+        input_name=cloud.name,
+        input_format=cloud.suffix.lstrip("."),
+        input_points=points,
+        input_bytes=layout.path(target).stat().st_size,
+        input_sha256="0" * 64,
+    )
+    return job_id
 
 
 @dataclass

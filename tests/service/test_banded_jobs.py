@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import tracemalloc
-import uuid
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +12,6 @@ import numpy as np
 import pytest
 
 from service.settings import Settings
-from service.storage.keys import input_key
 from service.storage.local import LocalStore
 from service.store import JobStatus, JobStore
 from service.workers import runner
@@ -21,7 +19,7 @@ from service.workers.spec import JobSpec
 from service.workers.supervisor import Supervisor
 from slicer_core.parameters import SliceParameters
 from tests.io.writers import ply_bytes
-from tests.service.conftest import server_settings
+from tests.service.conftest import enqueue, server_settings
 from tests.shapes import thin_density, torus
 
 
@@ -39,20 +37,7 @@ def _result_of(settings: Settings, cloud: Path, layers: int) -> dict[str, Any]:
     layout = LocalStore(settings.data_dir)
     store = JobStore(settings.resolved_database_url)
     try:
-        job_id = uuid.uuid4().hex
-        target = input_key(job_id, ".ply")
-        layout.put(target, cloud.read_bytes())
-        store.create(
-            id=job_id,
-            parameters=json.dumps({"layers": layers}),
-            test_hook=None,
-            input_path=target,
-            input_name=cloud.name,
-            input_format="ply",
-            input_points=0,
-            input_bytes=cloud.stat().st_size,
-            input_sha256="0" * 64,
-        )
+        job_id = enqueue(store, layout, cloud, layers=layers)
         Supervisor(settings, store).run_burst(timeout=600)
         record = store.get(job_id)
         assert record is not None and record.status == JobStatus.SUCCEEDED, record

@@ -5,14 +5,12 @@ Each test is named after the defect it reproduces; it failed before the fix.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
 import sys
 import threading
 import time
-import uuid
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -25,12 +23,11 @@ import pytest
 from sqlalchemy.exc import OperationalError
 
 from service.settings import Settings
-from service.storage.keys import input_key
 from service.storage.local import LocalStore
 from service.store import JobStatus, JobStore
 from service.workers.supervisor import Supervisor
 from tests.cli_reader import read_cli
-from tests.service.conftest import Live, cylinder, live_server, server_settings
+from tests.service.conftest import Live, cylinder, enqueue, live_server, server_settings
 from tests.service.test_api import assert_problem
 
 REPO = Path(__file__).resolve().parents[2]
@@ -463,24 +460,6 @@ def world(tmp_path: Path) -> Iterator[tuple[Settings, JobStore, LocalStore, Path
     store.close()
 
 
-def _enqueue(store: JobStore, layout: LocalStore, cloud: Path, *, hook: str | None = None) -> str:
-    job_id = uuid.uuid4().hex
-    target = input_key(job_id, ".xyz")
-    layout.put(target, cloud.read_bytes())
-    store.create(
-        id=job_id,
-        parameters=json.dumps({"layers": 4}),
-        test_hook=hook,
-        input_path=target,
-        input_name="c.xyz",
-        input_format="xyz",
-        input_points=1500,
-        input_bytes=layout.path(target).stat().st_size,
-        input_sha256="0" * 64,
-    )
-    return job_id
-
-
 def _wait_finished(store: JobStore, job_id: str, timeout: float) -> JobStatus:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -501,7 +480,7 @@ def test_a_failed_settle_write_is_retried_and_the_job_is_never_stuck_running(
     settings, store, layout, cloud = world
     # slow:5 sleeps in the job process after a layer: the cancel is the supervisor's own
     hook = "die-once" if case == "died" else "slow:5"
-    job_id = _enqueue(store, layout, cloud, hook=hook)
+    job_id = enqueue(store, layout, cloud, hook=hook)
     real = JobStore.settle_lost
     failures = {"left": 2}
 
@@ -536,7 +515,7 @@ def test_the_heartbeat_renews_only_the_attempts_a_supervisor_holds(
     world: tuple[Settings, JobStore, LocalStore, Path],
 ) -> None:
     settings, store, layout, cloud = world
-    lost = _enqueue(store, layout, cloud)
+    lost = enqueue(store, layout, cloud)
     supervisor = Supervisor(settings, store)
     assert store.claim_next(supervisor.owner, lease_s=0.2) is not None  # held by nobody
     time.sleep(0.3)
@@ -670,7 +649,7 @@ def test_a_lease_is_judged_by_the_stores_clock_not_a_skewed_host_clock(
     world: tuple[Settings, JobStore, LocalStore, Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     _, store, layout, cloud = world
-    job_id = _enqueue(store, layout, cloud)
+    job_id = enqueue(store, layout, cloud)
     real = time.time
     with monkeypatch.context() as skewed:  # the worker host's clock is an hour behind
         skewed.setattr("service.store.jobs.time.time", lambda: real() - 3600)
@@ -697,7 +676,7 @@ def test_a_slow_job_start_on_a_loaded_machine_never_retries_the_live_attempt(
     settings.data_dir.mkdir(parents=True)
     layout = LocalStore(settings.data_dir)
     store = JobStore(settings.resolved_database_url)
-    job_id = _enqueue(store, layout, cylinder(tmp_path / "c.xyz", points=1500))
+    job_id = enqueue(store, layout, cylinder(tmp_path / "c.xyz", points=1500))
     slow, other = _SlowStart(settings, store), Supervisor(settings, store)
     slow.start()
     try:

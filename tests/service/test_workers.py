@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import time
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,11 +10,10 @@ import pytest
 
 from service.metrics import Metrics
 from service.settings import Settings
-from service.storage.keys import input_key
 from service.storage.local import LocalStore
 from service.store import JobStatus, JobStore
 from service.workers.supervisor import Supervisor, describe_exit
-from tests.service.conftest import cylinder, server_settings
+from tests.service.conftest import cylinder, enqueue, server_settings
 
 # Bounds for a hang, not margins: a job process of this tiny cloud took 27 s at load 25
 # (starting Python and loading the kernels), over the 3 s job timeout these tests had.
@@ -31,26 +28,6 @@ def world(tmp_path: Path) -> Iterator[tuple[Settings, JobStore, LocalStore, Path
     store = JobStore(settings.resolved_database_url)
     yield settings, store, layout, cylinder(tmp_path / "c.xyz", points=1500)
     store.close()
-
-
-def enqueue(
-    store: JobStore, layout: LocalStore, cloud: Path, *, layers: int = 4, hook: str | None = None
-) -> str:
-    job_id = uuid.uuid4().hex
-    target = input_key(job_id, ".xyz")
-    layout.put(target, cloud.read_bytes())
-    store.create(
-        id=job_id,
-        parameters=json.dumps({"layers": layers}),
-        test_hook=hook,
-        input_path=target,
-        input_name="c.xyz",
-        input_format="xyz",
-        input_points=1500,
-        input_bytes=layout.path(target).stat().st_size,
-        input_sha256="0" * 64,
-    )
-    return job_id
 
 
 def test_burst_runs_the_queue_and_returns(
