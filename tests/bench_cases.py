@@ -203,6 +203,30 @@ def patchy_cloud(name: str, mesh: trimesh.Trimesh, seed: int = 0) -> Cloud:
 # --------------------------------------------------------------------------- cases
 
 
+@dataclass(frozen=True)
+class CaseCloud:
+    """One cloud of the benchmark: its ratios asked for and whether its time is."""
+
+    name: str
+    variant: str
+    cloud: Cloud
+    ratios: list[float]
+    timed: bool
+
+
+def case_clouds(config: Config, folder: Path | None) -> Iterator[CaseCloud]:
+    """Every (shape, variant) cloud the config asks for, made only when it is asked for."""
+    for name, mesh in meshes(config, folder):
+        for variant, make, ratios in (
+            ("clean", clean_cloud, config.ratios),
+            ("patchy", patchy_cloud, config.patchy_ratios),
+        ):
+            wanted = [r for r in ratios if config.wants(f"{name}/{variant}/t{r:g}")]
+            timed = config.wants(f"{name}/{variant}/time")
+            if wanted or timed:
+                yield CaseCloud(name, variant, make(name, mesh, config.first_seed), wanted, timed)
+
+
 def chosen_layers(name: str, total: int, config: Config) -> NDArray[np.intp]:
     """Every layer index, or a subset of ``config.sample`` seeded by the case name."""
     if total <= config.full:

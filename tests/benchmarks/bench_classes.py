@@ -54,11 +54,9 @@ from tests.bench_cases import (
     MAX_LAYERS,
     Cloud,
     Config,
+    case_clouds,
     chosen_layers,
-    clean_cloud,
     log,
-    meshes,
-    patchy_cloud,
 )
 from tests.benchmarks.bench_sections import data_dir, machine, parse
 from tests.groundtruth import mesh_sections, polygons_of
@@ -240,18 +238,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"rule: r = {CLUSTER_DISTANCE_SPACINGS:g} local spacings (auto.cluster_radius)")
     started = time.perf_counter()
     rows = []
-    for name, mesh in meshes(config, data_dir()):
-        for variant, make, ratios in (
-            ("clean", clean_cloud, config.ratios),
-            ("patchy", patchy_cloud, config.patchy_ratios),
-        ):
-            wanted = [r for r in ratios if config.wants(f"{name}/{variant}/t{r:g}")]
-            if not wanted:
-                continue
-            cloud = make(name, mesh, config.first_seed)
-            for ratio in wanted:
-                rows.append(run_case(cloud, variant, ratio, config))
-                log(f"   {line(rows[-1])}")
+    for case in case_clouds(config, data_dir()):
+        for ratio in case.ratios:
+            rows.append(run_case(case.cloud, case.variant, ratio, config))
+            log(f"   {line(rows[-1])}")
     print(HEADER)
     for row in rows:
         print(line(row))

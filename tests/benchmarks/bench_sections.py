@@ -67,10 +67,8 @@ from tests.bench_cases import (
     CaseFigures,
     Config,
     RealFigures,
-    clean_cloud,
+    case_clouds,
     log,
-    meshes,
-    patchy_cloud,
     run_case,
     run_real,
     slice_seconds,
@@ -246,25 +244,19 @@ def run(
     patchy: list[CaseFigures] = []
     timing: list[tuple[str, float]] = []
     slice_point_cloud(np.random.default_rng(0).random((5000, 3)), SliceParameters(layers=3))
-    for name, mesh in meshes(config, folder):
-        for variant, make, ratios, sink in (
-            ("clean", clean_cloud, config.ratios, clean),
-            ("patchy", patchy_cloud, config.patchy_ratios, patchy),
-        ):
-            wanted = [r for r in ratios if config.wants(f"{name}/{variant}/t{r:g}")]
-            timed = config.wants(f"{name}/{variant}/time")
-            if not wanted and not timed:
-                continue
-            cloud = make(name, mesh, config.first_seed)
-            for ratio in wanted:
-                log(f"{name}/{variant}/t{ratio:g} ...")
-                figures, layers, truths, checks, ious = run_case(cloud, variant, ratio, config)
-                log(f"   {case_line(figures)}")
-                sink.append(figures)
-                draw_case(config, figures.name, layers, truths, checks, ious)
-            if timed:
-                timing.append((f"{name}/{variant}", slice_seconds(cloud, config)))
-                log(f"   {name}/{variant} 40 layers: {timing[-1][1]:.2f} s")
+    sinks = {"clean": clean, "patchy": patchy}
+    for case in case_clouds(config, folder):
+        for ratio in case.ratios:
+            log(f"{case.name}/{case.variant}/t{ratio:g} ...")
+            figures, layers, truths, checks, ious = run_case(
+                case.cloud, case.variant, ratio, config
+            )
+            log(f"   {case_line(figures)}")
+            sinks[case.variant].append(figures)
+            draw_case(config, figures.name, layers, truths, checks, ious)
+        if case.timed:
+            timing.append((f"{case.name}/{case.variant}", slice_seconds(case.cloud, config)))
+            log(f"   {case.name}/{case.variant} 40 layers: {timing[-1][1]:.2f} s")
     real: list[RealFigures] = []
     if folder is not None:
         for file in sorted(REAL_UP):
