@@ -21,12 +21,22 @@ MILLIMETRES_PER_UNIT: dict[str, float] = {
 """What one input unit is in millimetres, for every value ``units`` accepts."""
 assert tuple(MILLIMETRES_PER_UNIT) == UNITS, "one factor per unit of SliceParameters"
 
-# A part whose largest extent (in mm) is outside this range gets a warning naming the
-# unit that would bring it to PLAUSIBLE_MM: smaller than a grain of sand or larger than
-# any build volume.
+# A part whose largest extent (in mm) is outside [SMALLEST_MM, LARGEST_MM] gets a
+# warning: smaller than a grain of sand, or larger than any build volume.
 SMALLEST_MM = 1.0
 LARGEST_MM = 2000.0
+# Up to this size a part too large to print may be a scan of a real thing in its own
+# units (a room, a vehicle, a terrain tile: lidar-simple.las is 4.6e3 US feet across,
+# gymball.xyz 4.4 m), and no other unit is likelier: the warning names none. Above
+# it, the numbers are taken for a smaller unit than the one given (a part in mm read
+# as metres is 1000 times its size).
+REAL_THING_MM = 20_000.0
+# A named unit brings the part nearest to this size, within [SMALLEST_MM, LARGEST_MM].
 PLAUSIBLE_MM = 100.0
+# The units a too-large part's numbers may be in instead: those of drawings and part
+# files. Micrometres are never suggested for a large part: a 4.6 m terrain tile read
+# as 4.6 mm is no likelier than the tile itself.
+PART_UNITS = ("mm", "cm", "in")
 
 
 @dataclass(frozen=True)
@@ -125,7 +135,13 @@ def place(
 
 
 def unit_warning(extent: NDArray[np.float64], units: str) -> str | None:
-    """A warning when the part's size in mm suggests the input is in other units.
+    """A warning when the part's size in mm is not printable, naming a likelier unit if any.
+
+    A part under ``SMALLEST_MM`` is taken to be in a larger unit than ``units`` (the
+    larger unit that brings it nearest to ``PLAUSIBLE_MM``); one over
+    ``REAL_THING_MM`` in a smaller one of ``PART_UNITS``. A unit is named only where
+    it makes the part printable; between ``LARGEST_MM`` and ``REAL_THING_MM`` (a
+    scan of a room or of terrain in its own units) the warning asks for ``--scale``.
 
     Parameters
     ----------
@@ -138,12 +154,19 @@ def unit_warning(extent: NDArray[np.float64], units: str) -> str | None:
     if not math.isfinite(largest) or largest <= 0 or SMALLEST_MM <= largest <= LARGEST_MM:
         return None
     current = MILLIMETRES_PER_UNIT[units]
+    size = f"the part is {float(extent[2]):.3g} mm tall and {largest:.3g} mm across"
+    if LARGEST_MM < largest <= REAL_THING_MM:
+        return f"{size}, larger than any build volume: shrink it with --scale, or check --units"
 
-    def distance(unit: str) -> float:
-        return abs(math.log10(largest * MILLIMETRES_PER_UNIT[unit] / current / PLAUSIBLE_MM))
+    def in_mm(unit: str) -> float:
+        return largest * MILLIMETRES_PER_UNIT[unit] / current
 
-    best = min(UNITS, key=distance)
-    size = f"{float(extent[2]):.3g} mm tall and {largest:.3g} mm across"
-    if best == units:
-        return f"the part is {size}: check --units and --scale"
-    return f"the part is {size}: did you mean `--units {best}`?"
+    if largest < SMALLEST_MM:
+        candidates = [unit for unit in UNITS if MILLIMETRES_PER_UNIT[unit] > current]
+    else:
+        candidates = [unit for unit in PART_UNITS if MILLIMETRES_PER_UNIT[unit] < current]
+    printable = [unit for unit in candidates if SMALLEST_MM <= in_mm(unit) <= LARGEST_MM]
+    if not printable:
+        return f"{size}: check --units and --scale"
+    best = min(printable, key=lambda unit: abs(math.log10(in_mm(unit) / PLAUSIBLE_MM)))
+    return f"{size}: did you mean `--units {best}`?"

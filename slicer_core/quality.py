@@ -134,8 +134,15 @@ def _unit_doubt(parameters: ResolvedParameters, layers: Sequence[Layer]) -> list
 
 
 def _has_open_surface(layer: Layer) -> bool:
-    """True when one of the layer's open curves is open because its data is."""
-    return any(
+    """True when the layer's data has no closed boundary: it has no closed section and
+    one of its open curves is open because its data is.
+
+    A layer of a closed body (dragon.ply's decimated vertices) can leave a piece of
+    one of its sections open ("open surface" where its samples thin out) beside the
+    sections it closes: that layer has open curves, but its data does have a closed
+    boundary.
+    """
+    return not layer.sections and any(
         (contour.reason or "").startswith(OPEN_SURFACE)
         for contour in layer.contours
         if not contour.closed
