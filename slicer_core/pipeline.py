@@ -244,6 +244,70 @@ def plan_rows(
     ParameterError
         A plan beyond ``parameters.max_layers``.
     """
+    resolution = resolve_rows(rows, parameters, z_offset=z_offset, sample=sample)
+    if resolution is None:
+        return _plan_sorted(rows.rows(0, len(rows)), parameters, z_offset, sample)
+    starts, stops = sorted_bounds(rows, *resolution.slab_faces())
+    band_starts, band_stops = starts, stops
+    if resolution.banded:
+        band_starts, band_stops = sorted_bounds(rows, *resolution.band_faces())
+    return SlicePlan(
+        rows,
+        None,
+        resolution.heights,
+        starts,
+        stops,
+        band_starts,
+        band_stops,
+        resolution.resolved,
+        resolution.profile,
+    )
+
+
+@dataclass(frozen=True)
+class RowsResolution:
+    """What :func:`plan_rows` finds before it bounds the slabs (see :func:`resolve_rows`).
+
+    Attributes
+    ----------
+    heights : (L,) float64
+    thickness : float
+    scale : float
+        The largest magnitude of the lowest and highest height.
+    resolved : ResolvedParameters
+    profile : SpacingScale or None
+        With automatic r (see `SlicePlan`).
+    """
+
+    heights: NDArray[np.float64]
+    thickness: float
+    scale: float
+    resolved: ResolvedParameters
+    profile: SpacingScale | None
+
+    @property
+    def banded(self) -> bool:
+        """Whether the sections are taken from bands wider than the slabs."""
+        return self.resolved.section_band > self.thickness
+
+    def slab_faces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The lower and upper faces ``(L,)`` of the slabs (``layers.slab_faces``)."""
+        return slab_faces(self.heights, self.thickness / 2, self.scale)
+
+    def band_faces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The lower and upper faces ``(L,)`` of the section bands."""
+        return slab_faces(self.heights, self.resolved.section_band / 2, self.scale)
+
+
+def resolve_rows(
+    rows: Rows, parameters: SliceParameters, *, z_offset: float, sample: int = SAMPLE
+) -> RowsResolution | None:
+    """The layer heights and the resolved parameters of placed rows sorted by z.
+
+    Reads the lowest and the highest row and the neighbours of ``sample`` rows (see
+    :func:`plan_rows`); None for a cloud mostly of repeated points (it must be
+    deduplicated in memory). Raises as :func:`plan_rows` does.
+    """
     n = len(rows)
     if n < 2:
         raise PointCloudError(f"slicing needs at least two points, got {n}")
@@ -263,7 +327,7 @@ def plan_rows(
     else:
         spacing, sparse = _rows_point_spacing(rows), None
     if spacing is None:
-        return _plan_sorted(rows.rows(0, n), parameters, z_offset, sample)
+        return None
     resolved = resolve_parameters(
         parameters,
         point_spacing=spacing,
@@ -272,12 +336,7 @@ def plan_rows(
         z_offset=z_offset,
     )
     scale = max(abs(z_first), abs(z_last))
-    starts, stops = sorted_bounds(rows, *slab_faces(heights, thickness / 2, scale))
-    band_starts, band_stops = starts, stops
-    if resolved.section_band > thickness:
-        faces = slab_faces(heights, resolved.section_band / 2, scale)
-        band_starts, band_stops = sorted_bounds(rows, *faces)
-    return SlicePlan(rows, None, heights, starts, stops, band_starts, band_stops, resolved, profile)
+    return RowsResolution(heights, thickness, scale, resolved, profile)
 
 
 def _rows_point_spacing(rows: Rows) -> float | None:
@@ -481,11 +540,13 @@ def _slice_layer(
 __all__ = [
     "ParameterError",
     "Progress",
+    "RowsResolution",
     "SlicePlan",
     "assemble",
     "placed_and_sorted",
     "plan_rows",
     "plan_slice",
+    "resolve_rows",
     "slice_layers",
     "slice_point_cloud",
 ]

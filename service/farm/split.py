@@ -1,23 +1,22 @@
 """Slice one job in layer ranges: a small plan computed once, then any range of it.
 
-A split job streams its input once into a height-sorted store (``slicer_core.io``),
-plans it (``slicer_core.pipeline.plan_rows``: the spacing from a sample, the slabs'
-row ranges) and stores the sorted rows in blocks of ``BLOCK_ROWS`` with the plan in the
-result store. Each part reads only the blocks of its own layers' bands plus the
-neighbours of their points (``StoredRows``), computes those points' local spacing, and
-slices its range with ``slice_layers``; the merged layers (``assemble``) are the very
-values an unsplit run computes (``tests/service/farm/test_split.py`` holds that
-equality).
+A split job streams its input into a band store in the result store: the placed rows
+bucketed by height (``slicer_core.io.buckets``; not sorted), and a small plan: the
+layer heights and the resolved parameters, from the lowest and highest row and the
+neighbours of a spread sample (``slicer_core.pipeline.resolve_rows``: only the rows of
+the sample and their neighbours are selected from their buckets). Each part loads only
+the buckets of its own layers' bands plus the neighbours of their points
+(``BucketRows``), sorts them, bounds its own slabs and bands, computes its points'
+local spacing and slices its range with ``slice_layers``; no process holds the whole
+cloud. The merged layers (``assemble``) are the very values an unsplit run computes
+(``tests/service/farm/test_split.py`` holds that equality).
 """
 
 from __future__ import annotations
 
-import io
 import json
 import pickle
-import shutil
-import tempfile
-from collections import OrderedDict
+import time
 from pathlib import Path
 from typing import Any
 
@@ -26,53 +25,24 @@ from numpy.typing import NDArray
 
 from service.storage import ObjectStore
 from service.storage.keys import join
-from slicer_core.bands import ArrayRows
-from slicer_core.parameters import ResolvedParameters, SliceParameters
-from slicer_core.pipeline import SlicePlan as Plan
+from slicer_core.bands import SAMPLE, WINDOW_ROWS
+from slicer_core.io.buckets import BAND_BUCKET_ROWS, BucketRows, Buckets, read_bucket
+from slicer_core.parameters import SliceParameters
+from slicer_core.pipeline import RowsResolution, SlicePlan, resolve_rows
 from slicer_core.pipeline import assemble as merge
-from slicer_core.pipeline import placed_and_sorted, plan_rows
 from slicer_core.pipeline import slice_layers as slice_range
 from slicer_core.result import Layer
 
 PLAN_DIR = "plan"
-# Sorted rows per stored block (24 MB); a part holds at most BLOCKS_HELD of them.
-BLOCK_ROWS = 1_000_000
-BLOCKS_HELD = 4
-_ARRAYS = ("heights", "starts", "stops", "band_starts", "band_stops")
+# A part holds at most this many buckets besides those of one window of layers.
+HELD_BUCKETS = 4
 
-__all__ = ["PLAN_DIR", "Plan", "make_plan", "merge", "plan_file", "slice_range"]
+__all__ = ["PLAN_DIR", "merge", "part_plan", "plan_file", "slice_range"]
 
 
 def ranges(layers: int, size: int) -> list[tuple[int, int]]:
     """``[first, stop)`` ranges of at most ``size`` layers covering ``0 .. layers - 1``."""
     return [(first, min(first + size, layers)) for first in range(0, layers, size)]
-
-
-def make_plan(points: NDArray[np.float64], parameters: SliceParameters) -> Plan:
-    """The split plan of an in-memory cloud (as :func:`plan_file` plans a file)."""
-    cloud, z_offset = placed_and_sorted(points, parameters)
-    return plan_rows(ArrayRows(cloud), parameters, z_offset=z_offset)
-
-
-def plan_file(
-    path: Path, format: str | None, parameters: SliceParameters, folder: Path
-) -> tuple[Plan, dict[str, Any], float]:
-    """The split plan of a cloud file, its sorted rows in a store in ``folder``.
-
-    Returns the plan, the result's ``source`` mapping and the seconds spent reading
-    (streaming the file into the store).
-    """
-    import time
-
-    from slicer_core.io.banded import store_cloud
-    from slicer_core.io.stream import open_stream
-
-    started = time.perf_counter()
-    with open_stream(path, format=format) as stream:
-        store, z_offset = store_cloud(stream, parameters, folder)
-        source = stream.source()
-    read_s = time.perf_counter() - started
-    return plan_rows(store, parameters, z_offset=z_offset), source, read_s
 
 
 # ---- in the result store, shared by the parts of one attempt -------------------------
@@ -83,49 +53,51 @@ def plan_prefix(prefix: str) -> str:
     return join(prefix, f"{PLAN_DIR}/")
 
 
-def _block_key(prefix: str, block: int) -> str:
-    return join(plan_prefix(prefix), f"cloud-{block:06d}.npy")
+def _bucket_key(prefix: str, bucket: int) -> str:
+    return join(plan_prefix(prefix), f"bucket-{bucket:06d}.f8")
 
 
-def save_plan(
+def plan_file(
+    path: Path,
+    format: str | None,
+    parameters: SliceParameters,
     storage: ObjectStore,
     prefix: str,
-    plan: Plan,
-    source: dict[str, Any],
     *,
     scratch: Path,
-    block_rows: int = BLOCK_ROWS,
-) -> None:
-    """Store the plan under ``prefix``: the sorted rows in blocks, the slab arrays, the
-    resolved parameters and the spacing figures.
+    bucket_rows: int = BAND_BUCKET_ROWS,
+    sample: int = SAMPLE,
+) -> int | None:
+    """Plan a cloud file and store the plan and its band store under ``prefix``.
 
-    The files are written in a temp folder in ``scratch`` first, then stored one by one
-    (a local store moves them in place).
+    The buckets are written in a temp folder in ``scratch`` and stored once the plan
+    has read what it needs of them (a local store moves them in place). Returns the
+    number of layers, or None for a cloud mostly of repeated points, which is sliced
+    unsplit (its spacing needs the whole cloud deduplicated; nothing is stored then).
+    Raises as ``slicer_core.io.banded.slice_file`` does.
     """
-    rows = plan.cloud if not isinstance(plan.cloud, np.ndarray) else ArrayRows(plan.cloud)
-    if plan.local is not None:
-        raise ValueError("a split plan computes each part's local spacing (plan_rows)")
+    from slicer_core.io.banded import bucket_cloud
+    from slicer_core.io.store import scratch_folder
+    from slicer_core.io.stream import open_stream
+
+    started = time.perf_counter()
     scratch.mkdir(parents=True, exist_ok=True)
-    folder = Path(tempfile.mkdtemp(prefix="upload-plan-", dir=scratch))
-    try:
-        for block, begin in enumerate(range(0, len(rows), block_rows)):
-            path = folder / "block.npy"
-            np.save(path, rows.rows(begin, min(begin + block_rows, len(rows))))
-            storage.put_file(_block_key(prefix, block), path)
-        for name in _ARRAYS:
-            np.save(folder / f"{name}.npy", getattr(plan, name))
-            storage.put_file(join(plan_prefix(prefix), f"{name}.npy"), folder / f"{name}.npy")
-        figures = {
-            "resolved": plan.resolved,
-            "profile": plan.profile,
-            "rows": len(rows),
-            "block_rows": block_rows,
-        }
-        storage.put(join(plan_prefix(prefix), "plan.pkl"), pickle.dumps(figures))
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    with scratch_folder(scratch) as folder, open_stream(path, format=format) as stream:
+        buckets, paths, z_offset = bucket_cloud(stream, parameters, folder, bucket_rows=bucket_rows)
+        source = stream.source()
+        read_s = time.perf_counter() - started
+        rows = BucketRows(buckets, lambda b: read_bucket(paths[b]))
+        resolution = resolve_rows(rows, parameters, z_offset=z_offset, sample=sample)
+        if resolution is None:
+            return None
+        for bucket, file in enumerate(paths):
+            storage.put_file(_bucket_key(prefix, bucket), file)
+    figures = {"buckets": buckets, "resolution": resolution}
+    storage.put(join(plan_prefix(prefix), "plan.pkl"), pickle.dumps(figures))
+    meta = {"source": source, "read_s": read_s}
     # stored last: its presence means the plan is complete
-    storage.put(join(plan_prefix(prefix), "source.json"), json.dumps(source).encode())
+    storage.put(join(plan_prefix(prefix), "source.json"), json.dumps(meta).encode())
+    return len(resolution.heights)
 
 
 def plan_saved(storage: ObjectStore, prefix: str) -> bool:
@@ -133,58 +105,55 @@ def plan_saved(storage: ObjectStore, prefix: str) -> bool:
     return storage.exists(join(plan_prefix(prefix), "source.json"))
 
 
-def load_plan(storage: ObjectStore, prefix: str) -> tuple[Plan, dict[str, Any]]:
-    """The plan stored under ``prefix`` and the source; its rows are read block by
-    block when a range is sliced (`StoredRows`), never all at once."""
+def part_plan(
+    storage: ObjectStore, prefix: str, first: int, stop: int
+) -> tuple[SlicePlan, dict[str, Any]]:
+    """The plan stored under ``prefix`` as the part of layers ``first .. stop - 1``
+    needs it, and the stored ``source`` / ``read_s`` mapping.
+
+    Its rows (`BucketRows`) load their buckets from the store when first read; the
+    slab and band bounds are those of layers ``first .. stop - 1`` only (each read
+    from the buckets that hold its faces; the other layers' are 0): slice no other
+    layer of it.
+    """
     folder = plan_prefix(prefix)
-    source: dict[str, Any] = json.loads(storage.read(join(folder, "source.json")))
+    meta: dict[str, Any] = json.loads(storage.read(join(folder, "source.json")))
     figures = pickle.loads(storage.read(join(folder, "plan.pkl")))
-    arrays = {
-        name: np.load(io.BytesIO(storage.read(join(folder, f"{name}.npy")))) for name in _ARRAYS
-    }
-    resolved: ResolvedParameters = figures["resolved"]
-    rows = StoredRows(storage, prefix, int(figures["rows"]), int(figures["block_rows"]))
-    plan = Plan(cloud=rows, local=None, resolved=resolved, profile=figures["profile"], **arrays)
-    return plan, source
+    buckets: Buckets = figures["buckets"]
+    resolution: RowsResolution = figures["resolution"]
 
+    def load(bucket: int) -> NDArray[np.float64]:
+        with storage.local_path(_bucket_key(prefix, bucket)) as path:
+            return read_bucket(path)
 
-class StoredRows:
-    """The sorted rows of a stored plan as ``slicer_core.bands.Rows``: blocks fetched
-    from the result store when first needed, at most ``BLOCKS_HELD`` kept."""
+    held = HELD_BUCKETS + -(-WINDOW_ROWS // max(1, int(buckets.counts.max(initial=1))))
+    rows = BucketRows(buckets, load, held=held)
+    span = slice(first, stop)
 
-    def __init__(self, storage: ObjectStore, prefix: str, rows: int, block_rows: int) -> None:
-        self._storage, self._prefix, self._rows = storage, prefix, rows
-        self._block_rows = block_rows
-        self._held: OrderedDict[int, NDArray[np.float64]] = OrderedDict()
-        self.fetched: set[int] = set()  # blocks fetched (a part reads only its own)
+    def bounds(
+        faces: tuple[NDArray[np.float64], NDArray[np.float64]],
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        lower, upper = (np.zeros(len(resolution.heights), dtype=np.intp) for _ in range(2))
+        lower[span] = rows.bounds(faces[0][span], "left")
+        upper[span] = rows.bounds(faces[1][span], "right")
+        return lower, upper
 
-    def __len__(self) -> int:
-        """Number of rows."""
-        return self._rows
-
-    def rows(self, begin: int, end: int) -> NDArray[np.float64]:
-        """Rows ``begin .. end - 1`` as a fresh ``(m, 3)`` float64 array."""
-        begin, end = max(0, begin), min(end, self._rows)
-        if end <= begin:
-            return np.zeros((0, 3))
-        parts = []
-        size = self._block_rows
-        for block in range(begin // size, (end - 1) // size + 1):
-            data, first = self._block(block), block * size
-            parts.append(data[max(begin - first, 0) : end - first])
-        return np.concatenate(parts) if len(parts) > 1 else parts[0].copy()
-
-    def _block(self, block: int) -> NDArray[np.float64]:
-        if block in self._held:
-            self._held.move_to_end(block)
-            return self._held[block]
-        with self._storage.local_path(_block_key(self._prefix, block)) as path:
-            data: NDArray[np.float64] = np.load(path)
-        self.fetched.add(block)
-        self._held[block] = data
-        while len(self._held) > BLOCKS_HELD:
-            self._held.popitem(last=False)
-        return data
+    starts, stops = bounds(resolution.slab_faces())
+    band_starts, band_stops = starts, stops
+    if resolution.banded:
+        band_starts, band_stops = bounds(resolution.band_faces())
+    plan = SlicePlan(
+        rows,
+        None,
+        resolution.heights,
+        starts,
+        stops,
+        band_starts,
+        band_stops,
+        resolution.resolved,
+        resolution.profile,
+    )
+    return plan, meta
 
 
 def part_key(prefix: str, first: int) -> str:

@@ -2,9 +2,11 @@
 
 ``run_job`` runs a whole job exactly as the embedded pool does: the same supervisor code
 starts the same job process (``service.workers.entry.run_job``) and holds its lease,
-enforces cancel and timeout, and retries or fails the job when the process dies. A job
-with more than ``split_layers`` layers is planned once and sent out as layer ranges
-(``slice_part``); the part that finishes the last layer merges them.
+enforces cancel and timeout, and retries or fails the job when the process dies. A
+point cloud job with more than ``split_layers`` layers is planned once (its rows
+bucketed by height into a band store, ``service.farm.split``) and sent out as layer
+ranges (``slice_part``: each reads only its own bands); the part that finishes the
+last layer merges them.
 """
 
 from __future__ import annotations
@@ -133,7 +135,9 @@ def run_job(app: SlicerCelery, job_id: str) -> str:
             storage = storage_for(settings)
             with _local_input(storage, claimed) as path:
                 if path is not None and splittable(path, claimed):
-                    return start_split(app, store, storage, claimed, path)
+                    outcome = start_split(app, store, storage, claimed, path)
+                    if outcome is not None:
+                        return outcome
     supervisor.run(claimed)
     after = store.get(job_id)
     if after is not None and after.status == JobStatus.QUEUED:
@@ -233,39 +237,43 @@ def _discard(storage: ObjectStore, prefix: str) -> None:
 
 def start_split(
     app: SlicerCelery, store: JobStore, storage: ObjectStore, record: JobRecord, path: Path
-) -> str:
-    """Plan the claimed attempt once from its input at ``path``, store the plan, and send
-    its layer ranges."""
+) -> str | None:
+    """Plan the claimed attempt once from its input at ``path``, store the plan and the
+    band store, and send its layer ranges; None when the job must run unsplit (a cloud
+    mostly of repeated points: see ``split.plan_file``)."""
     from celery import group
 
     from service.farm import split
     from service.farm.app import SLICE_PART
-    from slicer_core.io.store import scratch_folder
     from slicer_core.parameters import SliceParameters
 
     settings = app.slicer_settings
     attempt = record.attempt
-    log_started(record)
     folder = split_prefix(record.id, attempt)
-    scratch = Layout(settings.data_dir).tmp
     with keep_lease(store, record.id, attempt, settings.lease_s):
         try:
             parameters = SliceParameters(**record.parameter_values, max_layers=settings.max_layers)
-            scratch.mkdir(parents=True, exist_ok=True)
-            with scratch_folder(scratch) as sorting:  # the sorted store, until stored
-                plan, source, read_s = split.plan_file(
-                    path, record.input_format, parameters, sorting
-                )
-                meta = {"source": source, "read_s": read_s}
-                split.save_plan(storage, folder, plan, meta, scratch=scratch)
+            layers = split.plan_file(
+                path,
+                record.input_format,
+                parameters,
+                storage,
+                folder,
+                scratch=Layout(settings.data_dir).tmp,
+            )
         except Exception as error:
+            log_started(record)
             _discard(storage, attempt_prefix(record.id, attempt))
             _fail(store, record, attempt, error)
             return "failed"
-    parts = split.ranges(plan.layers, settings.split_layers)
+    if layers is None:
+        _discard(storage, attempt_prefix(record.id, attempt))
+        return None
+    log_started(record)
+    parts = split.ranges(layers, settings.split_layers)
     # from now on the reconciler renews the lease while parts wait in the broker
     # (service.farm.dispatch), and each running part renews it (keep_lease)
-    if not set_total(store, record.id, attempt, plan.layers, len(parts)):
+    if not set_total(store, record.id, attempt, layers, len(parts)):
         _discard(storage, attempt_prefix(record.id, attempt))
         return "superseded"
     signatures = [
@@ -322,7 +330,7 @@ def slice_part(app: SlicerCelery, job_id: str, attempt: int, first: int, stop: i
 
     with keep_lease(store, job_id, attempt, settings.lease_s):
         try:
-            plan, meta = split.load_plan(storage, folder)  # its rows: only this range's
+            plan, meta = split.part_plan(storage, folder, first, stop)  # its bands only
             layers = split.slice_range(plan, first, stop, progress=progress)
             split.save_part(storage, folder, first, layers)
         except _Stop:

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core.bands import SAMPLE, WINDOW_ROWS
+from slicer_core.io.buckets import BAND_BUCKET_ROWS, Buckets, bucket_into
 from slicer_core.io.store import (
     BANDED_BYTES,
     BUCKET_ROWS,
@@ -47,6 +48,44 @@ def store_cloud(
     z_offset : float
         What the placement added to the heights (``Placement.offset[2]``).
     """
+    chunks, offset, shift = _placed(stream, parameters)
+    store = sort_into_store(chunks, folder, offset=offset, bucket_rows=bucket_rows)
+    return store, shift[0]
+
+
+def bucket_cloud(
+    stream: StreamedCloud,
+    parameters: SliceParameters,
+    folder: Path,
+    *,
+    bucket_rows: int = BAND_BUCKET_ROWS,
+) -> tuple[Buckets, list[Path], float]:
+    """The stream's points placed for ``parameters`` and bucketed by height into
+    ``folder`` (``slicer_core.io.buckets``: not sorted).
+
+    Returns
+    -------
+    buckets : Buckets
+    paths : list of Path
+        Each bucket's file (``read_bucket``).
+    z_offset : float
+        What the placement added to the heights (``Placement.offset[2]``).
+    """
+    chunks, offset, shift = _placed(stream, parameters)
+    buckets, paths = bucket_into(chunks, folder, offset=offset, bucket_rows=bucket_rows)
+    return buckets, paths, shift[0]
+
+
+def _placed(
+    stream: StreamedCloud, parameters: SliceParameters
+) -> tuple[
+    Callable[[], Iterator[NDArray[np.float64]]],
+    Callable[[float], NDArray[np.float64] | None],
+    list[float],
+]:
+    """The stream's chunks placed as ``slicer_core.placement.place`` places the whole
+    cloud but for the bed offset; the offset given the lowest height (as ``place``);
+    a list whose item is set to the offset's z once it is known."""
     rotation = rotation_to_z(parameters.build_direction)
     factor = MILLIMETRES_PER_UNIT[parameters.units] * parameters.scale
     base = Placement(
@@ -71,8 +110,7 @@ def store_cloud(
         shift[0] = float(vector[2])
         return vector if moved or vector.any() else None
 
-    store = sort_into_store(chunks, folder, offset=offset, bucket_rows=bucket_rows)
-    return store, shift[0]
+    return chunks, offset, shift
 
 
 def slice_store(
@@ -183,6 +221,7 @@ def slice_file(
 
 __all__ = [
     "BANDED_BYTES",
+    "bucket_cloud",
     "is_banded",
     "slice_file",
     "slice_store",

@@ -14,12 +14,13 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from slicer_core.io.buckets import Chunks, bucket_into, read_bucket
 from slicer_core.layers import height_order
 
 # Points per bucket of the sort (a bucket is sorted in memory: ~40 bytes a point).
@@ -28,12 +29,7 @@ BUCKET_ROWS = 2_000_000
 # by the CLI and by the service's job processes; a smaller one is read whole and sliced
 # in memory.
 BANDED_BYTES = 64_000_000
-# Every this-many-th height of the stream is kept to place the bucket edges.
-SAMPLE_STRIDE = 64
 _ROW = np.dtype((np.float64, 3))
-
-Chunks = Callable[[], Iterable[NDArray[np.float64]]]
-"""Opens the stream again: each call yields the same ``(m, 3)`` float64 chunks."""
 
 
 class SortedStore:
@@ -107,62 +103,23 @@ def sort_into_store(
     SortedStore
         Of every row of the stream, ``offset`` added; ``(0, 3)`` for an empty one.
     """
-    count, lowest, sample = _survey(chunks)
-    shift = offset(lowest) if count else None
-    if shift is not None:
-        sample = sample + shift[2]
-    buckets = max(1, -(-count // max(bucket_rows, 1)))
-    edges = np.zeros(0)
-    if count:
-        edges = np.unique(np.quantile(sample, np.arange(1, buckets) / buckets))
     path = folder / "cloud.npy"
     scratch = Path(tempfile.mkdtemp(prefix="buckets-", dir=folder))
     try:
-        with contextlib.ExitStack() as files:
-            handles = [
-                files.enter_context(open(scratch / f"{b}.f8", "wb")) for b in range(len(edges) + 1)
-            ]
-            for chunk in chunks():
-                placed = chunk if shift is None else chunk + shift
-                _bucket(placed, edges, handles)
+        buckets, paths = bucket_into(chunks, scratch, offset=offset, bucket_rows=bucket_rows)
         with open(path, "wb") as store:
-            header = {"descr": "<f8", "fortran_order": False, "shape": (count, 3)}
+            shape = (int(buckets.counts.sum()), 3)
+            header = {"descr": "<f8", "fortran_order": False, "shape": shape}
             np.lib.format.write_array_header_2_0(store, header)
-            for b in range(len(edges) + 1):
-                part = np.fromfile(scratch / f"{b}.f8", dtype=np.float64).reshape(-1, 3)
-                os.unlink(scratch / f"{b}.f8")
+            for bucket in paths:
+                part = read_bucket(bucket)
+                os.unlink(bucket)
                 if len(part):
                     store.write(np.take(part, height_order(part[:, 2]), axis=0).data)
                 del part
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return SortedStore(path)
-
-
-def _survey(chunks: Chunks) -> tuple[int, float, NDArray[np.float64]]:
-    """Number of rows, lowest z and a strided sample of the heights of a stream."""
-    count, lowest, sample = 0, np.inf, []
-    for chunk in chunks():
-        if len(chunk):
-            z = chunk[:, 2]
-            lowest = min(lowest, float(z.min()))
-            sample.append(z[(-count) % SAMPLE_STRIDE :: SAMPLE_STRIDE].copy())
-            count += len(chunk)
-    heights = np.concatenate(sample) if sample else np.zeros(0)
-    return count, float(lowest), heights
-
-
-def _bucket(rows: NDArray[np.float64], edges: NDArray[np.float64], handles: list) -> None:  # type: ignore[type-arg]
-    """Append each row to its bucket's file (rows keep their order within a bucket)."""
-    which = np.searchsorted(edges, rows[:, 2], side="right")
-    if len(handles) <= 1 << 16:  # a radix sort
-        which = which.astype(np.uint8 if len(handles) <= 1 << 8 else np.uint16)
-    order = np.argsort(which, kind="stable")
-    bounds = np.searchsorted(which[order], np.arange(len(handles) + 1))
-    ordered = np.take(rows, order, axis=0)
-    for b, handle in enumerate(handles):
-        if bounds[b + 1] > bounds[b]:
-            handle.write(np.ascontiguousarray(ordered[bounds[b] : bounds[b + 1]]).data)
 
 
 @contextlib.contextmanager
