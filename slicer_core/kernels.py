@@ -32,6 +32,7 @@ KERNEL_MODULES = (
     "slicer_core.classify",
     "slicer_core.tangents",
     "slicer_core.projection",
+    "slicer_core._support_kernel",
 )
 
 Kind = Literal["mesh", "cloud"]

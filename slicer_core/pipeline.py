@@ -531,7 +531,8 @@ def _slice_layer(
     params: ResolvedParameters,
 ) -> Layer:
     projected, on_edge, spacing, flat = layer_projection(band, slab, height, local, params)
-    contours = layer_sections(projected, on_edge, spacing, params, support=band[:, :2])
+    support = np.ascontiguousarray(band[:, :2])  # (the chord check's kernels take it so)
+    contours = layer_sections(projected, on_edge, spacing, params, support=support)
     contours += flat_outlines(flat, params, sections=contours)
     correlated = band[slab]
     return Layer(index, height, len(correlated), tuple(contours), layer_error(correlated, contours))

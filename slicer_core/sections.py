@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from slicer_core._support_kernel import held_samples, nearest_index
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
 from slicer_core.classify import classify_points
@@ -654,8 +655,10 @@ def _local_at(
     ``points`` ``(m, 2)`` (``local`` per point, or one value)."""
     if not isinstance(local, np.ndarray) or local.ndim == 0:
         return np.full(len(where), float(local))
-    d2 = ((where[:, None, :] - points[None, :, :]) ** 2).sum(axis=2)
-    return np.asarray(local[np.argmin(d2, axis=1)], dtype=np.float64)
+    if len(where) == 0:
+        return np.zeros(0)
+    nearest = nearest_index(_kernel_xy(where), _kernel_xy(points))
+    return np.asarray(local[nearest], dtype=np.float64)
 
 
 def _longest_gap(
@@ -682,19 +685,34 @@ def _unsupported(
     ``(m, 2)`` lies within ``width`` of it.
 
     The segment is sampled every ``width / 2``; the stretch is measured between the
-    supported samples around it.
+    supported samples around it. Only the support points in the segment's box widened
+    by ``width`` count; a numba kernel tests each of them against the samples near
+    its foot on the segment (``_support_kernel.held_samples``).
     """
     length = float(np.hypot(*(end - start)))
     low, high = np.minimum(start, end) - width, np.maximum(start, end) + width
-    near = support[np.all((support >= low) & (support <= high), axis=1)]
     steps = max(2, int(np.ceil(2.0 * length / width)) + 1)
     samples = start + np.linspace(0.0, 1.0, steps)[:, None] * (end - start)
-    close = ((samples[:, None, :] - near[None, :, :]) ** 2).sum(axis=2) <= width * width
-    held = np.flatnonzero(close.any(axis=1))
+    held = np.flatnonzero(
+        held_samples(
+            _kernel_xy(support),
+            np.ascontiguousarray(low, dtype=np.float64),
+            np.ascontiguousarray(high, dtype=np.float64),
+            np.ascontiguousarray(samples, dtype=np.float64),
+            float(width),
+        )
+    )
     if len(held) == 0:
         return length
     runs = np.diff(np.concatenate([[-1], held, [steps]])) - 1
     return float(runs.max() + 1) * length / (steps - 1) if runs.max() > 0 else 0.0
+
+
+def _kernel_xy(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``points (n, 2)`` as the chord-check kernels take them: writeable C-contiguous
+    float64 (one specialisation, the warm-up's), copied only when needed."""
+    array = np.ascontiguousarray(points, dtype=np.float64)
+    return array if array.flags.writeable else array.copy()
 
 
 def _open(points: NDArray[np.float64], class_points: int, reason: str | None) -> Contour:
