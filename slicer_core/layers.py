@@ -127,12 +127,30 @@ def slab_faces(
 def height_order(z: NDArray[np.float64]) -> NDArray[np.intp]:
     """The stable argsort of finite heights ``(n,)``, as ``np.argsort(z, kind="stable")``.
 
-    Without ties every sort gives the same permutation, so numpy's quicksort (twice as
-    fast as its merge sort on a million heights) is used, and the stable sort only
-    when two heights are equal.
+    Without ties every sort gives the same permutation, so numpy's quicksort (faster
+    than its stable sort on a million heights) is used; runs of equal heights (a few
+    percent of the points of a float32 file) are then put in index order, which is
+    the stable sort's permutation. When most heights are tied (a quantised scan), the
+    stable sort itself.
     """
     order: NDArray[np.intp] = np.argsort(z)
+    if len(z) < 2:
+        return order
     ordered = z[order]
-    if len(z) > 1 and bool(np.any(ordered[1:] == ordered[:-1])):
-        order = np.argsort(z, kind="stable")
+    equal = ordered[1:] == ordered[:-1]
+    tied = np.flatnonzero(equal)
+    if len(tied) == 0:
+        return order
+    if len(tied) > len(z) // TIED_SHARE:
+        stable: NDArray[np.intp] = np.argsort(z, kind="stable")
+        return stable
+    # every position in a run of equal heights: each tie's two sides
+    runs = np.unique(np.concatenate([tied, tied + 1]))
+    within = np.lexsort((order[runs], ordered[runs]))  # by height, then by index
+    order[runs] = order[runs][within]
     return order
+
+
+# height_order sorts stably from scratch when more than one height in this many is
+# equal to the next.
+TIED_SHARE = 8

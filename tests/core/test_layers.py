@@ -204,16 +204,25 @@ def test_slabs_of_a_plan_contain_the_lowest_and_highest_point(
     assert stops[-1] == 2, f"z_max is above the last slab by {z_max - heights[-1] - thickness / 2}"
 
 
+def _some_ties(rng: np.random.Generator) -> np.ndarray:
+    """3000 distinct heights and 300 repeats of some of them (three at most), shuffled."""
+    distinct = rng.normal(size=3000)
+    repeats = np.concatenate([distinct[:200], distinct[100:200]])
+    return rng.permutation(np.concatenate([distinct, repeats]))
+
+
 @pytest.mark.parametrize(
     "heights",
     [
         np.random.default_rng(0).normal(size=2000),  # no ties
         np.round(np.random.default_rng(1).normal(size=2000), 1),  # many ties
+        _some_ties(np.random.default_rng(2)),
+        np.random.default_rng(4).normal(size=200_000).astype(np.float32).astype(np.float64),
         np.array([0.0, -0.0, 1.0, -0.0, 0.0, -1e-300, 1e-300, -5.0, 5e-324, -5e-324]),
         np.zeros(0),
         np.ones(1),
     ],
-    ids=["distinct", "ties", "signed-zeros", "empty", "one"],
+    ids=["distinct", "ties", "some-ties", "float32", "signed-zeros", "empty", "one"],
 )
 def test_height_order_is_the_stable_argsort(heights: np.ndarray) -> None:
     np.testing.assert_array_equal(height_order(heights), np.argsort(heights, kind="stable"))
