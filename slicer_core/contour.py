@@ -21,6 +21,15 @@ _HOLE_BACKTRACKS = 16  # ... plus one per 16 points: then the walk around a hole
 # wandering through a filled patch (a flat face lying in the band): it gives up, which
 # bounds its cost (a plate's top face took 134 s for one layer before).
 _OUTER_BACKTRACKS = 32
+# A closed walk whose two sides run along the same points (its polygon thinner than
+# min_width) over more than this share of its length went out along an open curve and
+# back: around the free end of a one-sided scan's arm before a chord closed it
+# (bunny-scan.ply, 40 layers: 0.26 and 0.45 of such rings), or all the way round a
+# closed curve with a gap it could not step across (horse patchy t6 layer 40: a
+# doubled outline of IoU 0.05). Rings of sections measured in the patchy benchmark:
+# under 0.1 but for a few thin ones (0.15 to 0.68).
+_DOUBLED_SHARE = 0.2
+_DOUBLED_REACH = 2.5
 
 
 @dataclass(frozen=True)
@@ -79,7 +88,9 @@ def trace_contour(
         epsilon of Algorithm 1.
     min_width : float
         A closed ring thinner than this on average (twice its area over its
-        perimeter) is a sliver around an open arc or a stray clump, returned open.
+        perimeter) is a sliver around an open arc or a stray clump, returned open;
+        so is one thinner than this along more than a fifth of its length (a walk out
+        along an open curve and back).
     attempts : int, optional
         Walks at most (default 3), K doubling after a walk that gives no acceptable
         ring.
@@ -226,6 +237,11 @@ def _judge(
     width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
+    doubled = _doubled_share(ring, min_width / 2.0) if min_width > 0.0 else 0.0
+    if doubled > _DOUBLED_SHARE:
+        return TracedRing(
+            ring, False, f"the ring doubles back along its points over {doubled:.0%} of its length"
+        )
     outside = ~points_in_ring(points, ring)
     if outside.any():
         far = distances_to_segments(points[outside], *ring_edges(ring)) > steps[outside]
@@ -235,3 +251,23 @@ def _judge(
                 ring, False, f"the ring left {stray} of {len(points)} class points outside"
             )
     return TracedRing(ring, True, None)
+
+
+def _doubled_share(ring: NDArray[np.float64], half: float) -> float:
+    """Share of a simple ring's length ``(L, 2)`` along stretches where its polygon is
+    thinner than ``2 half``: the ring's two sides run along the same points there.
+
+    An edge counts when its midpoint lies outside the polygon's opening (shrunk by
+    ``half``, then grown by ``_DOUBLED_REACH * half``): a part thinner than ``2 half``
+    vanishes when shrunk, a thicker one grows back over its boundary.
+    """
+    following = np.roll(ring, -1, axis=0)
+    lengths = np.hypot(*(following - ring).T)
+    core = shapely.Polygon(ring).buffer(-half, quad_segs=1, join_style="mitre")
+    if core.is_empty:
+        return 1.0
+    opening = core.buffer(_DOUBLED_REACH * half, quad_segs=1)
+    shapely.prepare(opening)
+    middle = (ring + following) / 2.0
+    far = ~shapely.contains_xy(opening, middle[:, 0], middle[:, 1])
+    return float(lengths[far].sum() / lengths.sum())

@@ -753,7 +753,7 @@ def _trace_class(
     # patch backs out of nearly every point, and a wider one does it again).
     patch = params.method != "vertical" and not on_edge[members].any()
 
-    def walk(reach: float) -> TracedRing:
+    def walk(reach: float | NDArray[np.float64]) -> TracedRing:
         return trace_contour(
             projected[members],
             neighbors=params.neighbors,
@@ -763,7 +763,11 @@ def _trace_class(
             attempts=1 if patch else None,
         )
 
-    traced = walk(params.cluster_distance)
+    # Each point steps within its own radius (a step joins two points within both, as
+    # the classes are joined: a sparse stretch is walked with long steps, a dense one
+    # with short ones), at least r and at most the class's reach.
+    widest = _reach(radii, members, params)
+    traced = walk(_own_steps(radii, members, params, widest))
     # Where the walk fails or leaves points deep inside, the class may be several
     # curves side by side: ``apart`` (the top class's ``_curves_apart``) splits it.
     if apart is not None and not traced.closed:
@@ -772,7 +776,6 @@ def _trace_class(
             return split
     # The class holds together by its points' own radii: where the walk fails, it may
     # step as far as its sparsest point's radius (a sparse stretch beside a dense one).
-    widest = _reach(radii, members, params)
     top = depth == SPLIT_DEPTH  # not for the parts of a split class or an inner wall
     if not traced.closed and top and not patch and widest > WIDER_STEP * params.cluster_distance:
         wider = walk(widest)
@@ -811,6 +814,18 @@ def _trace_class(
     if len(parts) > 1 and any(ring.closed for _, ring in parts):
         return parts
     return [(members, traced)]
+
+
+def _own_steps(
+    radii: NDArray[np.float64] | None,
+    members: NDArray[np.intp],
+    params: ResolvedParameters,
+    reach: float,
+) -> float | NDArray[np.float64]:
+    """Each member's step limit ``(m,)``: its radius clipped to [r, ``reach``] (r alone
+    without local radii)."""
+    r = params.cluster_distance
+    return r if radii is None else np.clip(radii[members], r, max(reach, r))
 
 
 def _trace_subclasses(

@@ -191,3 +191,23 @@ def test_random_blob_gives_a_ring_around_it(seed: int) -> None:
     _assert_valid_closed_ring(ring, points)
     # A uniform square blob: the boundary walk encloses nearly all of the square.
     assert signed_area(ring.points) == pytest.approx(4.0, rel=0.15)
+
+
+@pytest.mark.parametrize(("length", "closes"), [(0.2, True), (0.4, True), (1.5, False)])
+def test_a_walk_out_along_an_open_curve_and_back_is_no_section(length: float, closes: bool) -> None:
+    # A square's outline with an open curve sticking out of its right side (two rows
+    # of points 0.02 apart, thinner than min_width): the walk goes out along one row
+    # and back along the other, so its ring's two sides run on the same points there.
+    # bunny-scan.ply (one-sided) gave such rings: out along an ear's arm and back, then
+    # a chord across the unseen side (0.26 and 0.45 of their length doubled).
+    square = _boundary([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)], 0.05)
+    x = np.arange(1.05, 1.0 + length + 1e-9, 0.05)
+    stick = np.vstack([np.c_[x, np.full_like(x, 0.49)], np.c_[x + 0.025, np.full_like(x, 0.51)]])
+    points = np.vstack([square, stick])
+    ring = trace_contour(points, neighbors=12, max_step=0.15, stop_distance=0.025, min_width=0.05)
+    if closes:  # a short stub: the ring stands, the stub's outline with it
+        _assert_valid_closed_ring(ring, points)
+        assert signed_area(ring.points) == pytest.approx(1.0, rel=0.05)
+    else:
+        assert not ring.closed
+        assert ring.reason is not None and "doubles back along its points" in ring.reason
