@@ -216,6 +216,32 @@ def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> 
     )
 
 
+def load_cloud_kernels() -> None:
+    """Load (or compile) the kernels a cloud slice calls, on this thread: two small seeded
+    clouds sliced in one thread each (the tube beside half a tube of `warm_up`, and the
+    thin-walled tube of `_warm_walls` in ``_LOAD_WALL_LAYERS`` layers, whose classes are
+    split along their curves: crust, tangents and the split classes' kernels).
+
+    Far cheaper than `warm_up` (one projection method, one contour option, a few
+    layers): what ``pipeline`` runs before forking workers, so that they inherit the
+    kernels instead of each loading its own.
+    """
+    from slicer_core.parameters import SliceParameters
+    from slicer_core.pipeline import plan_slice, slice_layers
+
+    runs = (
+        (_warm_cloud(_WARM_POINTS), SliceParameters(layers=_WARM_LAYERS)),
+        (_warm_walls(_WARM_POINTS), SliceParameters(layers=_LOAD_WALL_LAYERS)),
+    )
+    for points, parameters in runs:
+        plan = plan_slice(points, parameters)
+        slice_layers(plan, 0, plan.layers, threads=1)
+
+
+# load_cloud_kernels slices the thin-walled tube into this many layers.
+_LOAD_WALL_LAYERS = 4
+
+
 def _warm_walls(n: int) -> np.ndarray[Any, np.dtype[np.float64]]:
     """``(n, 3)`` seeded samples of a thin-walled tube (radii 1 and 0.9, height 1).
 

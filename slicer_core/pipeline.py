@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -78,7 +79,8 @@ def slice_point_cloud(
     ParameterError
         A plan beyond ``parameters.max_layers``.
     """
-    plan = plan_slice(points, parameters)
+    with _kernels_loading(processes):
+        plan = plan_slice(points, parameters)
     if progress is not None:
         progress(0, plan.layers)
     layers = slice_layers(
@@ -89,6 +91,26 @@ def slice_point_cloud(
         processes=processes,
     )
     return assemble(plan.resolved, layers)
+
+
+@contextmanager
+def _kernels_loading(processes: int | None) -> Iterator[None]:
+    """With layers to be sliced on forked processes, load the kernels a slice calls on a
+    second thread while the block runs (the plan: mostly sorting and a neighbour search
+    that release the GIL), and wait for it at the end, before any fork.
+
+    The workers then inherit the kernels: each loaded the ones the first layer does
+    not reach (crust's, ...) on its own, about 0.3 s of CPU each on a 1M-point slice.
+    """
+    if processes is None or processes < 2 or not fork_available():
+        yield
+        return
+    from slicer_core.kernels import load_cloud_kernels
+
+    with ThreadPoolExecutor(1, thread_name_prefix="slicer-kernels") as pool:
+        loading = pool.submit(load_cloud_kernels)
+        yield
+        loading.result()
 
 
 @dataclass(frozen=True)

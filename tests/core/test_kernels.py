@@ -114,6 +114,45 @@ def test_every_kernel_is_in_the_cache(warm: kernels.KernelReport) -> None:
     assert names <= indexes, f"no cache index: {sorted(names - indexes)}"
 
 
+# In a process of its own (the cache warm): after load_cloud_kernels, default slices of
+# real clouds load no kernel more (what the forked workers would each load otherwise).
+_LOADED_FIRST = """
+import sys
+from slicer_core import kernels
+from slicer_core.io import load_point_cloud
+from slicer_core.parameters import SliceParameters
+from slicer_core.pipeline import slice_point_cloud
+
+def counts():
+    return {f"{d.py_func.__module__}.{d.py_func.__qualname__}": len(d.overloads)
+            for d in kernels.kernel_dispatchers()}
+
+kernels.load_cloud_kernels()
+before = counts()
+for path in sys.argv[1:]:
+    slice_point_cloud(load_point_cloud(path).points, SliceParameters(layers=40))
+after = counts()
+print(sum(1 for n in before.values() if n), sorted(k for k in after if after[k] > before[k]))
+"""
+
+
+def test_loading_the_cloud_kernels_reaches_what_slices_call(
+    warm: kernels.KernelReport, shared_data: Path
+) -> None:
+    files = [str(shared_data / name) for name in REAL_FILES]
+    done = subprocess.run(
+        [sys.executable, "-c", _LOADED_FIRST, *files],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    loaded, later = done.stdout.split(" ", 1)
+    assert later.strip() == "[]", f"loaded by the slices after load_cloud_kernels: {later}"
+    assert int(loaded) > 20
+
+
 def test_report_summary_says_what_was_done() -> None:
     compiled = kernels.KernelReport(seconds=12.34, compiled=80, loaded=0, cache_dir="/c")
     loaded = kernels.KernelReport(seconds=0.5, compiled=0, loaded=80, cache_dir="/c")
