@@ -515,7 +515,22 @@ def _plan_layer(plan: SlicePlan, index: int) -> Layer:
     band = np.asarray(plan.cloud[begin:end])
     local = None if plan.local is None else np.asarray(plan.local[begin:end])
     slab = slice(int(plan.starts[index]) - begin, int(plan.stops[index]) - begin)
-    return _slice_layer(index, float(plan.heights[index]), band, slab, local, plan.resolved)
+    height = float(plan.heights[index])
+    whole = _band_holds_cloud(plan, height)
+    return _slice_layer(index, height, band, slab, local, plan.resolved, whole=whole)
+
+
+def _band_holds_cloud(plan: SlicePlan, height: float) -> bool:
+    """True when the band of the layer at ``height`` reaches below the cloud's lowest point
+    and above its highest (the layers span the cloud: ``heights[0] - t/2`` is its lowest
+    height, ``heights[-1] + t/2`` at least its highest). False for a flat cloud (one
+    layer of thickness 0): it lies in its plane, with nothing above or below it."""
+    half, reach = plan.resolved.layer_thickness / 2, plan.resolved.section_band / 2
+    if half <= 0.0:
+        return False
+    return bool(
+        height - reach <= plan.heights[0] - half and height + reach >= plan.heights[-1] + half
+    )
 
 
 def assemble(parameters: ResolvedParameters, layers: Sequence[Layer]) -> SliceResult:
@@ -551,10 +566,13 @@ def _slice_layer(
     slab: slice,
     local: NDArray[np.float64] | None,
     params: ResolvedParameters,
+    *,
+    whole: bool = False,
 ) -> Layer:
     projected, on_edge, spacing, flat = layer_projection(band, slab, height, local, params)
     support = np.ascontiguousarray(band[:, :2])  # (the chord check's kernels take it so)
-    contours = layer_sections(projected, on_edge, spacing, params, support=support)
+    columns = band if whole else None  # every column of points complete
+    contours = layer_sections(projected, on_edge, spacing, params, support=support, columns=columns)
     contours += flat_outlines(flat, params, sections=contours)
     correlated = band[slab]
     return Layer(index, height, len(correlated), tuple(contours), layer_error(correlated, contours))

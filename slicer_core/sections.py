@@ -99,6 +99,22 @@ STRIP_SPACINGS = 12.0
 # ... if the class spans at least this many class radii r.
 OPEN_EXTENT = 3.0
 COMPACT = 0.3
+# A cloud is a height field over the layer plane (terrain seen from above, a relief)
+# when its points have no second sheet above or below them: fewer than
+# HEIGHT_FIELD_SHARE of them have, among their HEIGHT_FIELD_NEIGHBORS nearest in the
+# plane, one more than HEIGHT_FIELD_SPACINGS spacings higher or lower. Measured (8
+# neighbours, 2 spacings): lidar-simple.las 0.02, noisy synthetic terrains 0 to 0.001;
+# closed ellipsoids as flat as their band 0.53 to 0.76, one-sided scans 0.32
+# (bunny-scan) to 0.72 (pcl-colored-cloud). At most HEIGHT_FIELD_SAMPLE points are
+# asked (every one is a neighbour).
+HEIGHT_FIELD_NEIGHBORS = 8
+HEIGHT_FIELD_SPACINGS = 2.0
+HEIGHT_FIELD_SHARE = 0.1
+HEIGHT_FIELD_SAMPLE = 20_000
+_HEIGHT_FIELD = (
+    f"{OPEN_SURFACE}: the cloud is one sheet over the layer plane (a height field seen"
+    " from one side, as terrain), which bounds no solid"
+)
 _FLAT = "a surface lying in the slab (no virtual edge): its outline, not a section"
 _PATCH = "a filled patch (a surface lying in the slab), not a section of a wall"
 
@@ -110,6 +126,7 @@ def layer_sections(
     params: ResolvedParameters,
     *,
     support: NDArray[np.float64] | None = None,
+    columns: NDArray[np.float64] | None = None,
 ) -> tuple[Contour, ...]:
     """A layer's contours: closed sections forming a valid polygon set, then open curves.
 
@@ -134,6 +151,10 @@ def layer_sections(
         The xy of every point of the band (projected or not): where the data is. A
         ring that closes across a long stretch with no such point near it is an open
         surface.
+    columns : (m, 3) float64, optional
+        The band's points, given only where the band holds the whole cloud (every
+        column of points complete): where they are a height field over the plane
+        (:func:`is_height_field`), every ring is an open surface.
 
     Returns
     -------
@@ -145,10 +166,12 @@ def layer_sections(
     if len(projected) == 0:
         return ()
     where = projected if support is None else support
+    radii = None if spacing is None else cluster_radius(spacing, params.section_band)
+    if columns is not None and is_height_field(columns, params.point_spacing):
+        return _sheet_curves(projected, spacing, radii, params, where)
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
     open_contours: list[Contour] = []
-    radii = None if spacing is None else cluster_radius(spacing, params.section_band)
     labels = classify_points(projected, cluster_distance=params.cluster_distance, radii=radii)
     order = np.argsort(labels, kind="stable")
     for group in np.split(order, np.flatnonzero(np.diff(labels[order])) + 1):
@@ -519,6 +542,63 @@ def _without_chords(
             kept_rings.append(closed)
             kept_members.append(part)
     return kept_rings, kept_members
+
+
+def is_height_field(points: NDArray[np.float64], spacing: float) -> bool:
+    """True when ``points`` ``(n, 3)`` are one sheet over the xy plane (see
+    ``HEIGHT_FIELD_SHARE``): a surface seen from one side along z, with no closed
+    section. ``spacing``: the cloud's point spacing."""
+    from scipy.spatial import cKDTree  # here: scipy's import is slow, and rarely needed
+
+    n = len(points)
+    k = min(HEIGHT_FIELD_NEIGHBORS, n - 1)
+    if k < 1:
+        return False
+    asked = points[:: -(-n // HEIGHT_FIELD_SAMPLE)]
+    _, near = cKDTree(points[:, :2]).query(asked[:, :2], k + 1)
+    rise = np.abs(points[near[:, 1:], 2] - asked[:, None, 2]).max(axis=1)
+    sheets = np.count_nonzero(rise > HEIGHT_FIELD_SPACINGS * spacing)
+    return bool(sheets < HEIGHT_FIELD_SHARE * len(asked))
+
+
+def _sheet_curves(
+    projected: NDArray[np.float64],
+    spacing: NDArray[np.float64] | None,
+    radii: NDArray[np.float64] | None,
+    params: ResolvedParameters,
+    support: NDArray[np.float64],
+) -> tuple[Contour, ...]:
+    """The layer of a height field (see ``HEIGHT_FIELD_SHARE``) as open curves: its
+    points rebuilt by crust, every curve open (reason ``_HEIGHT_FIELD``; a closed one
+    as a polyline back to its start), cut at its steps longer than ``CHORD_RADII``
+    radii r or across missing data."""
+    local = params.point_spacing if spacing is None else spacing
+    curves = reconstruct_curves(projected, CRUST_SAMPLE_SPACINGS * np.asarray(local))
+    lines = [np.vstack([loop, loop[:1]]) for loop in curves.rings] + list(curves.polylines)
+    reach = _reach(radii, np.arange(len(projected)), params)
+    count = len(projected)
+    return tuple(_open_pieces(lines, projected, local, support, _HEIGHT_FIELD, count, reach))
+
+
+def _open_pieces(
+    lines: Sequence[NDArray[np.float64]],
+    points: NDArray[np.float64],
+    local: NDArray[np.float64] | float,
+    support: NDArray[np.float64],
+    reason: str,
+    class_points: int,
+    reach: float | None = None,
+) -> list[Contour]:
+    """Open contours (``reason``) of polylines ``(m, 2)`` rebuilt from a class's
+    ``points``, each cut at its steps across missing data (:func:`_along_data`) and,
+    with a class radius ``reach``, first at its steps longer than ``CHORD_RADII``
+    radii (:func:`_split_long`)."""
+    pieces = lines if reach is None else [cut for ln in lines for cut in _split_long(ln, reach)]
+    return [
+        _open(piece, class_points, reason)
+        for line in pieces
+        for piece in _along_data(line, points, local, support)
+    ]
 
 
 def _rebuilt(

@@ -184,3 +184,48 @@ def test_a_cloud_flatter_than_its_section_band_is_told_its_sections_are_guesses(
 def test_lidar_terrain_is_told_its_sections_are_guesses(shared_data: Path) -> None:
     result, _ = _real_slice(shared_data, "lidar-simple.las", 40)
     assert any("every band holds the whole cloud (terrain" in w for w in result.warnings)
+
+
+def _ellipsoid(n: int, seed: int, axes: tuple[float, float, float]) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    unit = rng.normal(size=(n, 3))
+    return unit / np.linalg.norm(unit, axis=1)[:, None] * np.array(axes)
+
+
+def test_a_height_field_within_its_band_gives_open_curves_and_a_flat_body_its_sections() -> None:
+    # Terrain no taller than the band its sections are taken from: every layer sees the
+    # whole tile, one sheet seen from above, which bounds no solid (0.5 s of relief,
+    # noise 0.1). A closed ellipsoid as flat (its top and bottom within the band) keeps
+    # a section in every layer.
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(0.0, 100.0, (4000, 2))
+    relief = 0.5 * np.sin(xy[:, 0] / 15.0) + 0.25 * np.cos(xy[:, 1] / 9.0)
+    terrain = np.column_stack([xy, relief + rng.normal(0.0, 0.1, 4000)])
+    result = slice_point_cloud(terrain, SliceParameters(layers=40))
+    assert not any(layer.sections for layer in result.layers)
+    opened = [c for layer in result.layers for c in layer.contours]
+    assert len(opened) >= 100 and all(c.reason for c in opened)
+    assert sum((c.reason or "").startswith("open surface") for c in opened) >= 0.6 * len(opened)
+    assert any("no layer has a closed section" in w for w in result.warnings), result.warnings
+    body = slice_point_cloud(_ellipsoid(3000, 8, (50.0, 30.0, 1.5)), SliceParameters(layers=10))
+    assert body.parameters.section_band >= 3.0  # the whole body in every band
+    assert all(layer.sections == 1 for layer in body.layers)
+
+
+def test_regression_lidar_terrain_gives_no_ring_and_no_sliver(shared_data: Path) -> None:
+    # lidar-simple.las (a tile of terrain, 180 tall against a band of 502): 37 of 40
+    # layers gave rings around the tile, rings inside rings and slivers (61 closed,
+    # 18 slivers at 40 layers). Every layer's band holds the whole tile, a height field
+    # over the layer plane: its curves are open, along the points.
+    result, spacing = _real_slice(shared_data, "lidar-simple.las", 40)
+    assert not any(layer.sections for layer in result.layers)
+    sheet = [
+        c
+        for layer in result.layers
+        for c in layer.contours
+        if (c.reason or "").startswith("open surface: the cloud is one sheet")
+    ]
+    assert len(sheet) >= 100
+    for contour in sheet:  # along the points: no step across the tile
+        steps = np.hypot(*np.diff(np.asarray(contour.points), axis=0).T)
+        assert steps.max() < 20 * spacing
