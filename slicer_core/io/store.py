@@ -3,9 +3,10 @@
 A cloud larger than memory is sorted by height in two passes over its chunks: the first
 counts the points and samples their heights (bucket edges with about ``bucket_rows``
 points each), the second appends each chunk's rows to its bucket's file; each bucket is
-then sorted alone and appended to the store. Equal heights stay in stream order, so the
-rows are exactly ``cloud[argsort(z, kind="stable")]``. Rows are read back with plain
-reads (not a mapping), so the process holds only the rows it asked for.
+then sorted alone (``SORT_THREADS`` at once) and written at its place in the store.
+Equal heights stay in stream order, so the rows are exactly
+``cloud[argsort(z, kind="stable")]``. Rows are read back with plain reads (not a
+mapping), so the process holds only the rows it asked for.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +31,8 @@ BUCKET_ROWS = 2_000_000
 # by the CLI and by the service's job processes; a smaller one is read whole and sliced
 # in memory.
 BANDED_BYTES = 64_000_000
+# Buckets sorted at once (numpy sorts without the GIL); each holds ~5 bucket-sizes.
+SORT_THREADS = 2
 _ROW = np.dtype((np.float64, 3))
 
 
@@ -83,6 +87,7 @@ def sort_into_store(
     *,
     offset: Callable[[float], NDArray[np.float64] | None] = lambda lowest: None,
     bucket_rows: int = BUCKET_ROWS,
+    threads: int = SORT_THREADS,
 ) -> SortedStore:
     """Sort the stream's rows by z into ``folder/cloud.npy``.
 
@@ -97,6 +102,8 @@ def sort_into_store(
         height of the stream (the bed placement).
     bucket_rows : int
         About how many rows each bucket holds.
+    threads : int
+        Buckets sorted at once (each on its thread; the same store).
 
     Returns
     -------
@@ -111,15 +118,31 @@ def sort_into_store(
             shape = (int(buckets.counts.sum()), 3)
             header = {"descr": "<f8", "fortran_order": False, "shape": shape}
             np.lib.format.write_array_header_2_0(store, header)
-            for bucket in paths:
-                part = read_bucket(bucket)
-                os.unlink(bucket)
-                if len(part):
-                    store.write(np.take(part, height_order(part[:, 2]), axis=0).data)
-                del part
+            start = store.tell()
+            store.truncate(start + shape[0] * _ROW.itemsize)
+            places = [start + int(row) * _ROW.itemsize for row in buckets.offsets[:-1]]
+            jobs = zip(paths, places, strict=True)
+            if threads <= 1 or len(paths) <= 1:
+                for bucket, place in jobs:
+                    _sort_bucket(bucket, store.fileno(), place)
+            else:  # numpy's sorts and copies release the GIL: buckets sorted side by side
+                with ThreadPoolExecutor(threads, thread_name_prefix="slicer-sort") as pool:
+                    list(pool.map(lambda job: _sort_bucket(job[0], store.fileno(), job[1]), jobs))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return SortedStore(path)
+
+
+def _sort_bucket(bucket: Path, descriptor: int, place: int) -> None:
+    """Sort a bucket file's rows by height into the store at byte ``place``; remove it."""
+    part = read_bucket(bucket)
+    os.unlink(bucket)
+    if len(part):
+        data = np.take(part, height_order(part[:, 2]), axis=0).data.cast("B")
+        del part
+        while len(data):
+            written = os.pwrite(descriptor, data, place)
+            data, place = data[written:], place + written
 
 
 @contextlib.contextmanager
