@@ -127,3 +127,31 @@ def test_a_file_of_no_finite_point_is_refused(tmp_path: Path) -> None:
     path.write_bytes(ply_bytes(np.full((5, 3), np.nan), faces=False))
     with pytest.raises(PointCloudError, match="holds no points"):
         _banded(path, SliceParameters(layers=3), tmp_path)
+
+
+def test_a_forked_file_slice_equals_in_memory_and_leaves_no_thread(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    """The CLI's path: slice_file on forked processes, the kernels loaded on a thread
+    while the store is sorted (its buckets on threads too); every thread ended."""
+    import threading
+
+    from slicer_core.forked import fork_available
+    from slicer_core.io.banded import slice_file
+
+    if not fork_available():
+        pytest.skip("no fork here")
+    path, parameters = shared_data / "horse.ply", SliceParameters(layers=30)
+    expected = _in_memory(load_point_cloud(path).points, parameters)
+    before = threading.active_count()
+    result, _ = slice_file(
+        path,
+        parameters,
+        scratch=tmp_path,
+        bucket_rows=BUCKET_ROWS,
+        sample=SAMPLE,
+        window=WINDOW_ROWS,
+        processes=2,
+    )
+    assert threading.active_count() == before
+    assert result_to_dict(result) == result_to_dict(expected)
