@@ -10,7 +10,62 @@ from slicer_core._jit import njit
 
 
 @njit(cache=True, nogil=True)
-def held_samples(support, low, high, samples, width):  # type: ignore[no-untyped-def]
+def unsupported_stretches(support, starts, ends, widths):  # type: ignore[no-untyped-def]
+    """Longest stretch of each segment along which no support point lies within its width.
+
+    What ``sections._unsupported`` says of one segment, bit for bit, for each of ``k``:
+    the segment sampled at ``np.linspace(0, 1, steps)`` (``steps`` one more than twice
+    its length over its width, at least 2), the stretch measured between the samples
+    that have a support point of the segment's box (widened by the width) within the
+    width (``_held``).
+
+    Parameters
+    ----------
+    support : (m, 2) float64
+    starts, ends : (k, 2) float64
+    widths : (k,) float64, > 0
+
+    Returns
+    -------
+    (k,) float64
+    """
+    out = np.empty(starts.shape[0], dtype=np.float64)
+    for e in range(starts.shape[0]):
+        sx, sy, ex, ey, width = starts[e, 0], starts[e, 1], ends[e, 0], ends[e, 1], widths[e]
+        dx, dy = ex - sx, ey - sy
+        length = np.hypot(dx, dy)
+        steps = max(2, int(np.ceil(2.0 * length / width)) + 1)
+        step = 1.0 / (steps - 1)
+        samples = np.empty((steps, 2), dtype=np.float64)
+        for i in range(steps):
+            t = 1.0 if i == steps - 1 else i * step  # (np.linspace's values)
+            samples[i, 0] = sx + t * dx
+            samples[i, 1] = sy + t * dy
+        low_x, low_y = min(sx, ex) - width, min(sy, ey) - width
+        high_x, high_y = max(sx, ex) + width, max(sy, ey) + width
+        held = _held(support, low_x, low_y, high_x, high_y, samples, width)
+        longest = 0
+        run = 0
+        found = False
+        for i in range(steps):
+            if held[i]:
+                found = True
+                longest = max(longest, run)
+                run = 0
+            else:
+                run += 1
+        longest = max(longest, run)
+        if not found:
+            out[e] = length
+        elif longest > 0:
+            out[e] = float(longest + 1) * length / (steps - 1)
+        else:
+            out[e] = 0.0
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _held(support, low_x, low_y, high_x, high_y, samples, width):  # type: ignore[no-untyped-def]
     """True where a sample of a segment has a support point within ``width``.
 
     Only the support points inside the box ``low .. high`` (both ends included) are
@@ -21,7 +76,7 @@ def held_samples(support, low, high, samples, width):  # type: ignore[no-untyped
     Parameters
     ----------
     support : (m, 2) float64
-    low, high : (2,) float64, the box
+    low_x, low_y, high_x, high_y : float, the box
     samples : (s, 2) float64, s >= 2, evenly spaced along the segment, first to last
     width : float
 
@@ -41,7 +96,7 @@ def held_samples(support, low, high, samples, width):  # type: ignore[no-untyped
     left = steps
     for p in range(support.shape[0]):
         px, py = support[p, 0], support[p, 1]
-        if px < low[0] or py < low[1] or px > high[0] or py > high[1]:
+        if px < low_x or py < low_y or px > high_x or py > high_y:
             continue
         first, last = 0, steps - 1
         if l2 > 0.0:

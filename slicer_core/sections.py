@@ -10,7 +10,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from slicer_core._support_kernel import held_samples, nearest_index
+from slicer_core._support_kernel import nearest_index, unsupported_stretches
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
 from slicer_core.classify import classify_points
@@ -655,11 +655,11 @@ def _along_data(
     long = np.flatnonzero(steps > CHORD_GAP_SPACINGS * float(np.min(local)))
     scale = _local_at(np.vstack([line[long], line[long + 1]]), points, local)
     scale = np.maximum(scale[: len(long)], scale[len(long) :])
+    gaps = _unsupported_many(line[long], line[long + 1], support, SUPPORT_SPACINGS * scale)
     cuts = [
         i + 1
-        for i, s in zip(long.tolist(), scale.tolist(), strict=True)
-        if _unsupported(line[i], line[i + 1], support, SUPPORT_SPACINGS * s)
-        > CHORD_GAP_SPACINGS * s
+        for i, s, gap in zip(long.tolist(), scale.tolist(), gaps.tolist(), strict=True)
+        if gap > CHORD_GAP_SPACINGS * s
     ]
     return [piece for piece in np.split(line, cuts) if len(piece) >= 2]
 
@@ -720,9 +720,9 @@ def _chord(
         return None
     scale = _local_at(np.vstack([starts[long], ends[long]]), points, local)
     scale = np.maximum(scale[: len(long)], scale[len(long) :])
+    gaps = _unsupported_many(starts[long], ends[long], support, SUPPORT_SPACINGS * scale)
     worst, chord = 0.0, None
-    for i, s in zip(long.tolist(), scale.tolist(), strict=True):
-        gap = _unsupported(starts[i], ends[i], support, SUPPORT_SPACINGS * s)
+    for i, s, gap in zip(long.tolist(), scale.tolist(), gaps.tolist(), strict=True):
         if gap > CHORD_GAP_SPACINGS * s and gap / s > worst:
             worst, chord = gap / s, (gap, i)
     return chord
@@ -765,33 +765,35 @@ def _unsupported(
     ``(m, 2)`` lies within ``width`` of it.
 
     The segment is sampled every ``width / 2``; the stretch is measured between the
-    supported samples around it. Only the support points in the segment's box widened
-    by ``width`` count; a numba kernel tests each of them against the samples near
-    its foot on the segment (``_support_kernel.held_samples``).
+    supported samples around it (see :func:`_unsupported_many`).
     """
-    length = float(np.hypot(*(end - start)))
-    low, high = np.minimum(start, end) - width, np.maximum(start, end) + width
-    steps = max(2, int(np.ceil(2.0 * length / width)) + 1)
-    samples = start + np.linspace(0.0, 1.0, steps)[:, None] * (end - start)
-    held = np.flatnonzero(
-        held_samples(
-            _kernel_xy(support),
-            np.ascontiguousarray(low, dtype=np.float64),
-            np.ascontiguousarray(high, dtype=np.float64),
-            np.ascontiguousarray(samples, dtype=np.float64),
-            float(width),
-        )
+    edge = np.asarray([start], dtype=np.float64), np.asarray([end], dtype=np.float64)
+    return float(_unsupported_many(*edge, support, np.array([width], dtype=np.float64))[0])
+
+
+def _unsupported_many(
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    support: NDArray[np.float64],
+    widths: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`_unsupported` of each segment ``starts[i]``-``ends[i]`` ``(k, 2)`` with its
+    width ``widths[i]`` ``(k,)``, in a numba kernel (``_support_kernel``): only the
+    support points in a segment's box widened by its width count, each tested against
+    the samples near its foot on the segment."""
+    if not np.all(widths > 0.0):
+        raise ValueError("the support widths must be positive")
+    gaps: NDArray[np.float64] = unsupported_stretches(
+        _kernel_xy(support), _kernel_xy(starts), _kernel_xy(ends), _kernel_xy(widths)
     )
-    if len(held) == 0:
-        return length
-    runs = np.diff(np.concatenate([[-1], held, [steps]])) - 1
-    return float(runs.max() + 1) * length / (steps - 1) if runs.max() > 0 else 0.0
+    return gaps
 
 
-def _kernel_xy(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``points (n, 2)`` as the chord-check kernels take them: writeable C-contiguous
-    float64 (one specialisation, the warm-up's), copied only when needed."""
-    array = np.ascontiguousarray(points, dtype=np.float64)
+def _kernel_xy(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points ``(n, 2)`` or values ``(n,)`` as the chord-check kernels take them:
+    writeable C-contiguous float64 (one specialisation, the warm-up's), copied only
+    when needed."""
+    array = np.ascontiguousarray(values, dtype=np.float64)
     return array if array.flags.writeable else array.copy()
 
 

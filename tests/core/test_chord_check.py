@@ -94,3 +94,20 @@ def test_local_spacing_at_is_that_of_the_nearest_point(seed: int) -> None:
     twins = np.array([[1.0, 0.0], [-1.0, 0.0]])
     assert sections._local_at(np.zeros((1, 2)), twins, np.array([3.0, 5.0]))[0] == 3.0
     assert sections._local_at(where, points, 1.25).tolist() == [1.25] * len(where)
+
+
+def test_many_edges_at_once_are_each_edge_alone() -> None:
+    rng = np.random.default_rng(11)
+    support = _support(rng, 2000)
+    line = support[rng.integers(len(support), size=60)]
+    line.flags.writeable = False
+    widths = rng.choice([0.1, 0.4, 2.0], size=59)
+    got = sections._unsupported_many(line[:-1], line[1:], support, widths)
+    expected = [
+        _unsupported_reference(a, b, support, float(w))
+        for a, b, w in zip(line[:-1], line[1:], widths, strict=True)
+    ]
+    assert got.tolist() == expected
+    assert sections._unsupported_many(line[:0], line[:0], support, widths[:0]).shape == (0,)
+    with pytest.raises(ValueError, match="positive"):
+        sections._unsupported_many(line[:1], line[1:2], support, np.zeros(1))
