@@ -847,9 +847,8 @@ def _trace_class(
 
     # Each point steps within its own radius (a step joins two points within both, as
     # the classes are joined: a sparse stretch is walked with long steps, a dense one
-    # with short ones), at least r and at most the class's reach.
-    widest = _reach(radii, members, params)
-    traced = walk(_own_steps(radii, members, params, widest))
+    # with short ones, shorter than r where the points are denser than r assumes).
+    traced = walk(params.cluster_distance if radii is None else radii[members])
     # Where the walk fails or leaves points deep inside, the class may be several
     # curves side by side: ``apart`` (the top class's ``_curves_apart``) splits it.
     if apart is not None and not traced.closed:
@@ -858,6 +857,7 @@ def _trace_class(
             return split
     # The class holds together by its points' own radii: where the walk fails, it may
     # step as far as its sparsest point's radius (a sparse stretch beside a dense one).
+    widest = _reach(radii, members, params)
     top = depth == SPLIT_DEPTH  # not for the parts of a split class or an inner wall
     if not traced.closed and top and not patch and widest > WIDER_STEP * params.cluster_distance:
         wider = walk(widest)
@@ -896,18 +896,6 @@ def _trace_class(
     if len(parts) > 1 and any(ring.closed for _, ring in parts):
         return parts
     return [(members, traced)]
-
-
-def _own_steps(
-    radii: NDArray[np.float64] | None,
-    members: NDArray[np.intp],
-    params: ResolvedParameters,
-    reach: float,
-) -> float | NDArray[np.float64]:
-    """Each member's step limit ``(m,)``: its radius clipped to [r, ``reach``] (r alone
-    without local radii)."""
-    r = params.cluster_distance
-    return r if radii is None else np.clip(radii[members], r, max(reach, r))
 
 
 def _trace_subclasses(
