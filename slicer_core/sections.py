@@ -416,12 +416,11 @@ def _open_curves(
     facing = [(i, j) for i, j in enumerate(nearest.tolist()) if np.isfinite(gaps[i, j])]
     if any(_longest_gap(ends[i], ends[j], support, reach) <= reach for i, j in facing):
         return []
-    return [
-        _open(cut, len(group), OPEN_SURFACE)
+    lines = [
+        _one_side(line) if reason == SLIVER else line
         for line, reason in zip(curves.polylines, curves.reasons, strict=True)
-        for piece in _split_long(_one_side(line) if reason == SLIVER else line, reach)
-        for cut in _along_data(piece, projected[group], local, support)
     ]
+    return _open_pieces(lines, projected[group], local, support, OPEN_SURFACE, len(group), reach)
 
 
 def _split_long(line: NDArray[np.float64], reach: float) -> list[NDArray[np.float64]]:
@@ -636,9 +635,7 @@ def _rebuilt(
             kept.append((ring, part))
         else:
             open_contours.append(_open(np.vstack([ring, ring[:1]]), len(part), reason))
-    for line in lines:
-        for piece in _along_data(line, points, local, support):
-            open_contours.append(_open(piece, len(members), reason))
+    open_contours.extend(_open_pieces(lines, points, local, support, reason, len(members)))
     return kept
 
 
@@ -653,15 +650,30 @@ def _along_data(
     ring's edges); pieces of one point dropped."""
     steps = np.hypot(*np.diff(line, axis=0).T)
     long = np.flatnonzero(steps > CHORD_GAP_SPACINGS * float(np.min(local)))
-    scale = _local_at(np.vstack([line[long], line[long + 1]]), points, local)
-    scale = np.maximum(scale[: len(long)], scale[len(long) :])
-    gaps = _unsupported_many(line[long], line[long + 1], support, SUPPORT_SPACINGS * scale)
-    cuts = [
-        i + 1
-        for i, s, gap in zip(long.tolist(), scale.tolist(), gaps.tolist(), strict=True)
-        if gap > CHORD_GAP_SPACINGS * s
-    ]
+    gaps = _gaps(line[:-1], line[1:], long, points, local, support)
+    cuts = [i + 1 for i, gap, s in gaps if gap > CHORD_GAP_SPACINGS * s]
     return [piece for piece in np.split(line, cuts) if len(piece) >= 2]
+
+
+def _gaps(
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    judged: NDArray[np.intp],
+    points: NDArray[np.float64],
+    local: NDArray[np.float64] | float,
+    support: NDArray[np.float64],
+) -> list[tuple[int, float, float]]:
+    """For each judged segment ``i`` of ``starts``-``ends`` ``(q, 2)``: ``(i, gap, s)``,
+    its longest stretch with no ``support`` point within ``SUPPORT_SPACINGS * s``
+    (:func:`_unsupported_many`), where ``s`` is the larger local spacing of its ends (each
+    that of the nearest of ``points``, see :func:`_local_at`). The one measure of a
+    chord across missing data: :func:`_chord`, :func:`_closes`, :func:`_along_data`."""
+    if len(judged) == 0:
+        return []
+    scale = _local_at(np.vstack([starts[judged], ends[judged]]), points, local)
+    scale = np.maximum(scale[: len(judged)], scale[len(judged) :])
+    gaps = _unsupported_many(starts[judged], ends[judged], support, SUPPORT_SPACINGS * scale)
+    return list(zip(judged.tolist(), gaps.tolist(), scale.tolist(), strict=True))
 
 
 def _closes(
@@ -676,12 +688,8 @@ def _closes(
     does not cross the plane) and the ring is simple and no sliver."""
     if len(line) < 3:
         return False
-    ends = line[[-1, 0]]
-    scale = float(_local_at(ends, points, local).max())
-    if (
-        _unsupported(ends[0], ends[1], support, SUPPORT_SPACINGS * scale)
-        > CHORD_GAP_SPACINGS * scale
-    ):
+    ((_, gap, scale),) = _gaps(line[-1:], line[:1], np.zeros(1, np.intp), points, local, support)
+    if gap > CHORD_GAP_SPACINGS * scale:
         return False
     if not shapely.LinearRing(line).is_simple:
         return False
@@ -716,13 +724,8 @@ def _chord(
     starts, ends = ring_edges(ring)
     lengths = np.hypot(*(ends - starts).T)
     long = np.flatnonzero(lengths > params.cluster_distance)
-    if len(long) == 0:
-        return None
-    scale = _local_at(np.vstack([starts[long], ends[long]]), points, local)
-    scale = np.maximum(scale[: len(long)], scale[len(long) :])
-    gaps = _unsupported_many(starts[long], ends[long], support, SUPPORT_SPACINGS * scale)
     worst, chord = 0.0, None
-    for i, s, gap in zip(long.tolist(), scale.tolist(), gaps.tolist(), strict=True):
+    for i, gap, s in _gaps(starts, ends, long, points, local, support):
         if gap > CHORD_GAP_SPACINGS * s and gap / s > worst:
             worst, chord = gap / s, (gap, i)
     return chord
