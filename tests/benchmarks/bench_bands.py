@@ -3,9 +3,12 @@
 A script, not a test. Writes seeded surface samples of horse.ply (from ``../shared/data``,
 else a torus) as a binary PLY in a scratch folder, in chunks (a 100M-point cloud is never
 held whole here either), then runs the CLI once per case and reads its peak resident set
-and CPU time from ``wait4``. A file of at least ``BANDED_BYTES`` is sliced band by band
-from a sorted store on disk; ``--baseline`` also runs the in-memory pipeline
-(``load_point_cloud`` + ``slice_point_cloud`` + the JSON, in a child) on the same file,
+and CPU time from ``wait4``. The cloud is written by a process of its own: the peak that
+``wait4`` gives counts the memory of the process that started the command, kept across
+its fork and exec (10M points, 200 layers: 1.12 GB with the cloud written here, 0.59 GB).
+A file of at least ``BANDED_BYTES`` is sliced band by band from a sorted store on disk;
+``--baseline`` also runs the in-memory pipeline (``load_point_cloud`` +
+``slice_point_cloud`` + the JSON, in a child) on the same file,
 in the same run, for the ratio. Run from the repository root::
 
     nice .venv/bin/python -m tests.benchmarks.bench_bands --points 10000000 --layers 200 --baseline
@@ -19,12 +22,14 @@ Targets (issue 12): 10M / 200 layers <= 8 s and <= 1.0 GB; 1M / 2000 layers <= 4
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import platform
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +114,13 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(scratch)
         ply = folder / "big.ply"
         started = time.perf_counter()
-        source = write_ply(ply, args.points, args.seed, double=args.double)
+        # in a process of its own: the peak RSS that wait4 gives for a command counts
+        # the memory of the process that started it (kept across fork and exec), so
+        # this one must stay small
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(1, mp_context=spawn) as writer:
+            source = writer.submit(write_ply, ply, args.points, args.seed, double=args.double)
+            source = source.result()
         size = ply.stat().st_size
         print(
             f"input: {args.points:,} seeded samples of {source}, binary PLY "
