@@ -166,7 +166,7 @@ def _compound_kernel(points, height, radius, slack):  # type: ignore[no-untyped-
     above = points[upper]
     below = points[lower]
     for side, this, other in ((upper, above, below), (lower, below, above)):
-        partner = _column_kernel(this, other, radius)
+        partner = _column_kernel(this, other, radius, height, True)
         for i in range(len(side)):
             if partner[i] < 0:
                 continue
@@ -359,13 +359,20 @@ def _nearest_column_neighbour(
         return np.full(len(queries), -1, dtype=np.intp)
     queries = np.ascontiguousarray(queries, dtype=np.float64)
     candidates = np.ascontiguousarray(candidates, dtype=np.float64)
-    result: NDArray[np.intp] = _column_kernel(queries, candidates, float(radius)).astype(np.intp)
+    found = _column_kernel(queries, candidates, float(radius), 0.0, False)
+    result: NDArray[np.intp] = found.astype(np.intp)
     return result
 
 
 @njit(cache=True, nogil=True)
-def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
-    """Nearest (3D) candidate within ``radius`` in xy of each query, -1 if none."""
+def _column_kernel(queries, candidates, radius, height, across):  # type: ignore[no-untyped-def]
+    """Nearest (3D) candidate within ``radius`` in xy of each query, -1 if none.
+
+    With ``across``, every candidate lies strictly on the other side of the plane
+    ``z = height`` from every query: a candidate is then at least as far from a query
+    (squared, in floating point too) as its xy distance squared plus the query's
+    height over the plane squared, which stops the search sooner.
+    """
     x0 = candidates[:, 0].min()
     y0 = candidates[:, 1].min()
     # Quarter-radius cells, searched in square rings outwards from the query's cell:
@@ -380,6 +387,8 @@ def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
     result = np.full(queries.shape[0], -1, dtype=np.int64)
     for q in range(queries.shape[0]):
         qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        rise = height - qz if across else 0.0
+        floor = rise * rise  # no candidate is nearer across the plane than this
         qi, qj = cell_of(qx, qy, x0, y0, cell, nx, ny)
         # a query outside the grid: start from the clamped cell, count rings from there
         ox = max(x0 - qx, qx - (x0 + nx * cell), 0.0)
@@ -399,7 +408,8 @@ def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
                         continue
                     gx = max(x0 + i * cell - qx, qx - (x0 + (i + 1) * cell), 0.0)
                     gy = max(y0 + j * cell - qy, qy - (y0 + (j + 1) * cell), 0.0)
-                    if gx * gx + gy * gy > min(r2, best):
+                    g2 = gx * gx + gy * gy
+                    if g2 > r2 or g2 + floor > best:
                         continue
                     c = i * ny + j
                     for e in range(start[c], start[c + 1]):
@@ -414,8 +424,10 @@ def _column_kernel(queries, candidates, radius):  # type: ignore[no-untyped-def]
                             best = d
                             found = items[e]
             gap = rho * cell
-            if gap * gap > min(r2, best) or (
-                qi - rho <= 0 and qj - rho <= 0 and qi + rho >= nx - 1 and qj + rho >= ny - 1
+            if (
+                gap * gap > r2
+                or gap * gap + floor > best
+                or (qi - rho <= 0 and qj - rho <= 0 and qi + rho >= nx - 1 and qj + rho >= ny - 1)
             ):
                 break
             rho += 1
