@@ -192,13 +192,66 @@ def _first_free_row(pts, cur, rows, ang, count, grid, wide):  # type: ignore[no-
     angle) and their angles, tried in order of angle (sorted once: a dead end's wide
     tries hold thousands of rows, most of them crossing the path); a crossing row gets
     angle -1 so that later tries skip it (the path does not change between tries).
+
+    Each row's edge is tested against the same segments as ``_edge_is_free`` tests
+    (the alive ones listed in a cell of the edge's cell range: the same answer), taken
+    from one list of the alive segments near cur, the latest first: the segment an
+    edge crosses is mostly one of the last few, so a crossing row costs a few tests.
     """
+    if count == 0:
+        return -1
+    reach2 = 0.0
+    for j in range(count):
+        reach2 = max(reach2, wide[rows[j], 1])
+    near = _segments_near(pts, cur, math.sqrt(reach2) * (1.0 + 1e-9) + grid.cell, grid)
     for j in np.argsort(ang[:count], kind="mergesort"):
         c = rows[j]
-        if _edge_is_free(pts, cur, int(wide[c, 0]), grid):
+        if _row_is_free(pts, cur, int(wide[c, 0]), grid, near):
             return c
         wide[c, 2] = -1.0
     return -1
+
+
+@njit(cache=True, nogil=True)
+def _segments_near(pts, cur, reach, grid):  # type: ignore[no-untyped-def]
+    """The alive segments whose cell ranges meet the cells within ``reach`` of cur:
+    ``(n, 5)`` rows of segment, i0, i1, j0, j1 (``_cell_range``), the latest first."""
+    qi0 = max(int((pts[cur, 0] - reach - grid.x0) / grid.cell), 0)
+    qi1 = min(int((pts[cur, 0] + reach - grid.x0) / grid.cell), grid.nx - 1)
+    qj0 = max(int((pts[cur, 1] - reach - grid.y0) / grid.cell), 0)
+    qj1 = min(int((pts[cur, 1] + reach - grid.y0) / grid.cell), grid.ny - 1)
+    near = np.empty((grid.alive.shape[0], 5), dtype=np.int64)
+    n = 0
+    for s in range(grid.alive.shape[0] - 1, -1, -1):
+        if not grid.alive[s]:
+            continue
+        i0, i1, j0, j1 = _cell_range(pts, grid.seg_a[s], grid.seg_b[s], grid)
+        if i1 < qi0 or i0 > qi1 or j1 < qj0 or j0 > qj1:
+            continue
+        near[n, 0] = s
+        near[n, 1] = i0
+        near[n, 2] = i1
+        near[n, 3] = j0
+        near[n, 4] = j1
+        n += 1
+    return near[:n]
+
+
+@njit(cache=True, nogil=True)
+def _row_is_free(pts, p, q, grid, near):  # type: ignore[no-untyped-def]
+    """``_edge_is_free(pts, p, q, grid)`` over the segments ``near`` (``_segments_near``
+    of a reach that covers edge p-q): the segments whose cell range meets the edge's."""
+    i0, i1, j0, j1 = _cell_range(pts, p, q, grid)
+    for r in range(near.shape[0]):
+        if near[r, 2] < i0 or near[r, 1] > i1 or near[r, 4] < j0 or near[r, 3] > j1:
+            continue
+        s = near[r, 0]
+        a, b = grid.seg_a[s], grid.seg_b[s]
+        if a == p or b == p or a == q or b == q:  # noqa: SIM109 (numba)
+            continue
+        if _segments_touch(pts, p, q, a, b):
+            return False
+    return True
 
 
 @njit(cache=True, nogil=True)
