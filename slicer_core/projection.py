@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -69,11 +71,12 @@ def layer_projection(
     """The band's projected points, near-coincident ones merged (Step 5).
 
     Every point of the band that has a virtual edge across the plane gives its
-    intersection; of the others only the slab's correlated points ``band[slab]``
-    within ``VERTICAL_SPACINGS`` of the plane are projected vertically (``compound``):
-    a band wider than the slab adds virtual edges, never a smear of vertical
-    projections, and a nearly flat surface in a thick slab (whose partners across the
-    plane lie beyond R) does not fill the section with a patch.
+    intersection (edges are judged against the surface with each point's local
+    spacing, see ``project_points``); of the others only the slab's correlated points
+    ``band[slab]`` within ``VERTICAL_SPACINGS`` of the plane are projected vertically
+    (``compound``): a band wider than the slab adds virtual edges, never a smear of
+    vertical projections, and a nearly flat surface in a thick slab (whose partners
+    across the plane lie beyond R) does not fill the section with a patch.
 
     Returns
     -------
@@ -84,15 +87,18 @@ def layer_projection(
         The largest local spacing of each merged point's sources (None without
         ``local``).
     flat : (f, 2) float64
-        The xy of the slab's other points (no virtual edge, farther from the plane):
-        a surface lying in the slab, outlined apart (``flat_outlines``).
+        The xy of the slab's other points (no virtual edge, farther from the plane)
+        but those whose every edge was off the surface: a surface lying in the slab,
+        outlined apart (``flat_outlines``). A point whose edges leave the surface lies
+        beside a crossing the others make (a face beside a wall rising from it, the
+        belly over a leg): it is left out, not outlined as a face of its own.
     """
-    projected, has_edge = project_points(
-        band,
-        height,
-        method=params.method,
-        column_radius=params.column_radius,
-        edge_slack=EDGE_SLACK_SPACINGS * params.point_spacing,
+    spacing = np.full(len(band), params.point_spacing)
+    if local is not None:
+        spacing = np.maximum(spacing, local)
+    slack = EDGE_SLACK_SPACINGS * params.point_spacing
+    projected, has_edge, off = _project(
+        band, height, params.method, params.column_radius, slack, spacing
     )
     keep = has_edge.copy()
     flat = np.zeros((0, 2))
@@ -100,7 +106,7 @@ def layer_projection(
         keep[:] = True
     elif params.method == "compound":
         near = np.abs(band[slab, 2] - height) <= VERTICAL_SPACINGS * params.point_spacing
-        flat = band[slab][~near & ~has_edge[slab], :2]
+        flat = band[slab][~near & ~has_edge[slab] & ~off[slab], :2]
         keep[slab] |= near
     if not keep.all():
         projected, has_edge = projected[keep], has_edge[keep]
@@ -119,14 +125,37 @@ def project_points(
     method: str,
     column_radius: float,
     edge_slack: float = np.inf,
+    spacing: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Project every point of a slab, keeping the correspondence (see ``project_slab``).
 
-    With a finite ``edge_slack``, a virtual edge longer than ``EDGE_SLOPE`` times the
-    two ends' distances to the plane plus ``edge_slack`` is not made: such an edge
-    joins a nearly flat patch of surface lying beside the plane to some other part of
-    the cloud, and its intersection says nothing of where the surface crosses the
-    plane (the point then counts as having no partner).
+    A virtual edge stands for the surface between its ends; one that does not is not
+    made (the point then counts as having no partner). With ``spacing`` (each point's
+    local spacing), an edge more than ``JUDGED_SPACINGS`` spacings long across must
+    run within ``TANGENT_DEGREES`` of the tangent plane at each of its ends that has
+    one (the plane of the points within ``NORMAL_SPACINGS`` spacings of it, where they
+    lie on one: not at an edge or a corner of the part, nor on a wall thinner than
+    that), and cross the plane within ``OFF_SURFACE_SPACINGS`` spacings of that
+    tangent plane. An edge from a flat face lying beside the plane to a wall rising
+    from it runs across the corner between them and crosses the plane in the air
+    beside the wall, as far from the face as the face is from the plane; an edge along
+    a steep surface that crosses the plane does neither. An edge off the surface gives
+    way to the point's nearest one across the plane that is on it (within
+    ``PARTNER_SPACINGS``): a point of one of two close walls whose nearest point
+    across the plane lies on the other wall. Unless both ends have a
+    tangent plane steeper than 45 degrees, and always without ``spacing``, a finite
+    ``edge_slack`` also applies the older rule: an edge longer than ``EDGE_SLOPE``
+    times the two ends' distances to the plane plus ``edge_slack`` is not made (on a
+    surface sloped under about 20 degrees it is; a flat face lying at the plane, its
+    points lifted across it by noise, makes no long edges).
+
+    Parameters
+    ----------
+    points : (m, 3) float64
+    height : float
+    method, column_radius : see ``project_slab``
+    edge_slack : float
+    spacing : (m,) float64, optional
 
     Returns
     -------
@@ -136,50 +165,325 @@ def project_points(
         True where the projection lies on a virtual edge (or the point on the plane);
         ``virtual-edge`` keeps only these, ``vertical`` has none but on-plane points.
     """
+    projected, has_edge, _ = _project(points, height, method, column_radius, edge_slack, spacing)
+    return projected, has_edge
+
+
+def _project(
+    points: NDArray[np.float64],
+    height: float,
+    method: str,
+    column_radius: float,
+    edge_slack: float,
+    spacing: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """``project_points``, and (m,) bool: True where a point's every edge was off the
+    surface (it lies beside the plane near a crossing made by other points)."""
     if method not in ("compound", "vertical", "virtual-edge"):
         raise ParameterError(f"unknown projection method {method!r}")
     if len(points) == 0 or method == "vertical":
-        return np.ascontiguousarray(points[:, :2]), points[:, 2] == height
-    projected, has_edge = _compound_kernel(
+        on_plane = points[:, 2] == height
+        return np.ascontiguousarray(points[:, :2]), on_plane, np.zeros_like(on_plane)
+    result: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]] = _compound_kernel(
         np.ascontiguousarray(points, dtype=np.float64),
         float(height),
         float(column_radius),
         float(edge_slack),
+        np.zeros(0) if spacing is None else np.ascontiguousarray(spacing, dtype=np.float64),
     )
-    return projected, has_edge
+    return result
 
 
 # A virtual edge may be at most this many times as long as its ends' distances to the
 # plane together (plus a slack): on a surface sloped more than about 20 degrees it is.
 EDGE_SLOPE = 3.0
+# A virtual edge runs along the surface when it lies within this angle of the tangent
+# plane at its ends: a chord of a curved surface leaves it at half the angle it
+# subtends, 30 degrees for a chord as long as the radius of curvature.
+TANGENT_DEGREES = 30.0
+# The tangent plane at a point is fitted to the points within this many local
+# spacings of it (about 18 points of a surface sampled at that spacing) ...
+NORMAL_SPACINGS = 5.0
+# ... and counts when there are at least this many and they spread across it by at
+# most this share of their smaller spread along it (a plane, not an edge or a corner).
+NORMAL_NEIGHBOURS = 6
+FLATNESS = 0.25
+# Only an edge more than this many local spacings long across the plane is judged
+# against the surface ...
+JUDGED_SPACINGS = 2.0
+# ... and its intersection with the plane must lie within this many local spacings of
+# the tangent plane at each end that has one. An edge from a face lying beside the
+# plane to a wall rising from it crosses the plane as far above (or below) the face as
+# the plane is: the face's points farther from the plane than VERTICAL_SPACINGS are
+# left out of the section, and so are their edges. (A crossing in a gap of a random
+# sample lies on the surface although the nearest point may be 2.5 spacings away:
+# measured on a sphere, the crossings of its long edges lie within 0.6 spacings of
+# their ends' tangent planes, 0.23 at the 99th percentile.)
+OFF_SURFACE_SPACINGS = VERTICAL_SPACINGS
+# An edge whose ends both lie on surfaces steeper than this is not held to the slope
+# rule; on a level one (a flat face lying at the plane, noise lifting its points
+# across it) the rule stands.
+STEEP_COSINE = math.cos(math.radians(45.0))
 
 
 @njit(cache=True, nogil=True)
-def _compound_kernel(points, height, radius, slack):  # type: ignore[no-untyped-def]
+def _compound_kernel(points, height, radius, slack, spacing):  # type: ignore[no-untyped-def]
     """Each point's virtual-edge intersection with the plane, or its own xy (see above)."""
     projected = points[:, :2].copy()
     has_edge = points[:, 2] == height
+    off_surface = np.zeros(points.shape[0], dtype=np.bool_)
     upper = np.flatnonzero(points[:, 2] > height)
     lower = np.flatnonzero(points[:, 2] < height)
     if len(upper) == 0 or len(lower) == 0:
-        return projected, has_edge
-    above = points[upper]
-    below = points[lower]
-    for side, this, other in ((upper, above, below), (lower, below, above)):
-        partner = _column_kernel(this, other, radius, height, True)
+        return projected, has_edge, off_surface
+    judged = spacing.shape[0] == points.shape[0]
+    surface = _surface_grid(points, NORMAL_SPACINGS * spacing if judged else spacing)
+    # a normal is computed once a point: 0 not yet, 1 known, -1 none (too few points)
+    normals = np.zeros((points.shape[0], 3))
+    state = np.zeros(points.shape[0], dtype=np.int8)
+    rules = (height, slack, math.sin(math.radians(TANGENT_DEGREES)))
+    for side, opposite in ((upper, lower), (lower, upper)):
+        partner = _column_kernel(points[side], points[opposite], radius, height, True)
         for i in range(len(side)):
             if partner[i] < 0:
                 continue
-            p = this[i]
-            q = other[partner[i]]
-            reach = EDGE_SLOPE * (abs(p[2] - height) + abs(q[2] - height)) + slack
-            if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2 > reach * reach:
+            a, b = side[i], opposite[partner[i]]
+            verdict = _edge_verdict(points, spacing, surface, normals, state, rules, a, b, False)
+            if verdict == OFF_SURFACE:
+                grid = (spacing, surface, normals, state, rules)
+                b = _partner_on_surface(points, grid, a, b, radius)
+                verdict = MADE if b >= 0 else OFF_SURFACE
+            if verdict != MADE:
+                off_surface[a] = verdict == OFF_SURFACE
                 continue
+            p, q = points[a], points[b]
             t = (height - p[2]) / (q[2] - p[2])
-            projected[side[i], 0] = p[0] + t * (q[0] - p[0])
-            projected[side[i], 1] = p[1] + t * (q[1] - p[1])
-            has_edge[side[i]] = True
-    return projected, has_edge
+            projected[a, 0] = p[0] + t * (q[0] - p[0])
+            projected[a, 1] = p[1] + t * (q[1] - p[1])
+            has_edge[a] = True
+    return projected, has_edge, off_surface
+
+
+# The verdicts on a virtual edge (``_edge_verdict``).
+MADE, TOO_LONG, OFF_SURFACE = 0, 1, 2
+# An edge off the surface is replaced by the nearest (3D) one on it among the points
+# across the plane within this many local spacings (up to PARTNER_TRIES of them), held
+# to the slope rule even between steep ends: a point of one of two close walls whose
+# nearest point across the plane is on the other wall has its own wall below it; a
+# point lying at the plane keeps its own xy rather than take an edge running sideways
+# along a wall (bunny-scan layer 0: 10 spacings).
+PARTNER_SPACINGS = 8.0
+PARTNER_TRIES = 12
+
+
+@njit(cache=True, nogil=True)
+def _edge_verdict(points, spacing, surface, normals, state, rules, a, b, sloped):  # type: ignore[no-untyped-def]
+    """``MADE``, ``TOO_LONG`` (the slope rule, always applied when ``sloped``) or
+    ``OFF_SURFACE`` for the edge a-b."""
+    height, slack, sine = rules
+    p, q = points[a], points[b]
+    dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    steep = 0
+    off = OFF_SURFACE_SPACINGS * spacing[a] if spacing.shape[0] > 0 else 0.0
+    if (
+        spacing.shape[0] == points.shape[0]
+        and dx * dx + dy * dy > (JUDGED_SPACINGS * spacing[a]) ** 2
+    ):
+        t = (height - p[2]) / dz
+        crossing = (p[0] + t * dx, p[1] + t * dy, height)
+        steep = _along_surface(points, surface, normals, state, a, b, sine, crossing, off)
+        if steep < 0:
+            return OFF_SURFACE  # (an edge across a corner, through the air)
+    # (a point this near the plane is its own projection: no edge sideways along a wall)
+    if steep < 1 or sloped or abs(p[2] - height) <= off:
+        reach = EDGE_SLOPE * (abs(p[2] - height) + abs(q[2] - height)) + slack
+        if dx * dx + dy * dy + dz * dz > reach * reach:
+            return TOO_LONG
+    return MADE
+
+
+@njit(cache=True, nogil=True)
+def _partner_on_surface(points, grid, a, first, radius):  # type: ignore[no-untyped-def]
+    """The nearest point across the plane from a, farther than ``first``, within
+    ``PARTNER_SPACINGS`` local spacings and ``radius`` in xy, whose edge is made
+    (-1 if none among the ``PARTNER_TRIES`` nearest); ``grid`` is ``(spacing,
+    surface, normals, state, rules)`` of ``_compound_kernel``."""
+    spacing, surface, normals, state, rules = grid
+    _, x0, y0, cell, nx, ny, start, items = surface
+    height = rules[0]
+    p = points[a]
+    reach = PARTNER_SPACINGS * spacing[a]
+    floor = _distance2(points, a, first)
+    i0, j0 = cell_of(p[0] - reach, p[1] - reach, x0, y0, cell, nx, ny)
+    i1, j1 = cell_of(p[0] + reach, p[1] + reach, x0, y0, cell, nx, ny)
+    found = np.empty(0, dtype=np.int64)
+    distances = np.empty(0)
+    count = 0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            c = i * ny + j
+            for e in range(start[c], start[c + 1]):
+                q = items[e]
+                if (points[q, 2] - height) * (p[2] - height) >= 0:
+                    continue  # (the same side of the plane, or on it)
+                d = _distance2(points, a, q)
+                xy = (points[q, 0] - p[0]) ** 2 + (points[q, 1] - p[1]) ** 2
+                if d <= floor or d > reach * reach or xy > radius * radius:
+                    continue
+                if count == found.shape[0]:
+                    found = np.concatenate((found, np.empty(max(8, count), dtype=np.int64)))
+                    distances = np.concatenate((distances, np.empty(max(8, count))))
+                found[count] = q
+                distances[count] = d
+                count += 1
+    order = np.argsort(distances[:count], kind="mergesort")
+    for k in range(min(count, PARTNER_TRIES)):
+        b = found[order[k]]
+        if _edge_verdict(points, spacing, surface, normals, state, rules, a, b, True) == MADE:
+            return b
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _distance2(points, a, b):  # type: ignore[no-untyped-def]
+    return (
+        (points[b, 0] - points[a, 0]) ** 2
+        + (points[b, 1] - points[a, 1]) ** 2
+        + (points[b, 2] - points[a, 2]) ** 2
+    )
+
+
+@njit(cache=True, nogil=True)
+def _along_surface(points, surface, normals, state, a, b, sine, crossing, off):  # type: ignore[no-untyped-def]
+    """-1 when the edge a-b leaves the tangent plane at one of its ends by more than
+    the angle of ``sine``, or its ``crossing`` (x, y, z) lies farther than ``off``
+    from that plane; 1 when it lies in both and both are steeper than
+    ``STEEP_COSINE``; else 0 (an end without a tangent plane, or a level one)."""
+    length = math.sqrt(
+        (points[b, 0] - points[a, 0]) ** 2
+        + (points[b, 1] - points[a, 1]) ** 2
+        + (points[b, 2] - points[a, 2]) ** 2
+    )
+    steep = 0
+    for end in (a, b):
+        if state[end] == 0:
+            state[end] = 1 if _normal(points, surface, end, normals[end]) else -1
+        if state[end] < 0:
+            continue
+        across = 0.0
+        lift = 0.0
+        for k in range(3):
+            across += normals[end, k] * (points[b, k] - points[a, k])
+            lift += normals[end, k] * (crossing[k] - points[end, k])
+        if abs(across) > sine * length or abs(lift) > off:
+            return -1
+        steep += abs(normals[end, 2]) < STEEP_COSINE
+    return 1 if steep == 2 else 0
+
+
+@njit(cache=True, nogil=True)
+def _surface_grid(points, radii):  # type: ignore[no-untyped-def]
+    """The points bucketed in xy for ``_normal``: ``(radii, x0, y0, cell, nx, ny, start,
+    items)``, cells of the median radius (one cell for no radii)."""
+    x0 = points[:, 0].min()
+    y0 = points[:, 1].min()
+    if radii.shape[0] == 0:
+        cell, nx, ny = 1.0, 1, 1
+    else:
+        cell, nx, ny = grid_shape(
+            x0, y0, points[:, 0].max(), points[:, 1].max(), np.median(radii), points.shape[0]
+        )
+    start, items = bucket_points(points, x0, y0, cell, nx, ny)
+    return radii, x0, y0, cell, nx, ny, start, items
+
+
+@njit(cache=True, nogil=True)
+def _normal(points, grid, k, out):  # type: ignore[no-untyped-def]
+    """Write the surface normal at point k into ``out`` (3,): the direction of least
+    spread of the points within its radius; False where they are fewer than
+    ``NORMAL_NEIGHBOURS`` or lie on no plane."""
+    radii, x0, y0, cell, nx, ny, start, items = grid
+    r = radii[k]
+    px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+    i0, j0 = cell_of(px - r, py - r, x0, y0, cell, nx, ny)
+    i1, j1 = cell_of(px + r, py + r, x0, y0, cell, nx, ny)
+    count = 0
+    sx = sy = sz = sxx = syy = szz = sxy = sxz = syz = 0.0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            c = i * ny + j
+            for e in range(start[c], start[c + 1]):
+                q = items[e]
+                d0, d1, d2 = points[q, 0] - px, points[q, 1] - py, points[q, 2] - pz
+                if d0 * d0 + d1 * d1 + d2 * d2 > r * r:
+                    continue
+                count += 1
+                sx += d0
+                sy += d1
+                sz += d2
+                sxx += d0 * d0
+                syy += d1 * d1
+                szz += d2 * d2
+                sxy += d0 * d1
+                sxz += d0 * d2
+                syz += d1 * d2
+    if count < NORMAL_NEIGHBOURS:
+        return False
+    m = (
+        sxx - sx * sx / count,
+        syy - sy * sy / count,
+        szz - sz * sz / count,
+        sxy - sx * sy / count,
+        sxz - sx * sz / count,
+        syz - sy * sz / count,
+    )
+    least, middle = _two_least_eigenvalues(m)
+    if not least <= FLATNESS * FLATNESS * middle:
+        return False  # an edge or a corner of the part, a thin wall's rim: no plane
+    return _eigenvector(m, least, out)
+
+
+@njit(cache=True, nogil=True)
+def _two_least_eigenvalues(m):  # type: ignore[no-untyped-def]
+    """The two smallest eigenvalues of the symmetric 3 x 3 matrix ``m = (xx, yy, zz,
+    xy, xz, yz)``, in closed form (the trigonometric solution of its characteristic
+    cubic: ``np.linalg.eigh`` cost 5 us a call, most of a band's projection)."""
+    xx, yy, zz, xy, xz, yz = m
+    off = xy * xy + xz * xz + yz * yz
+    q = (xx + yy + zz) / 3.0
+    if off == 0.0:
+        low, mid, high = min(xx, yy, zz), 0.0, max(xx, yy, zz)
+        mid = xx + yy + zz - low - high
+        return low, mid
+    p = math.sqrt(((xx - q) ** 2 + (yy - q) ** 2 + (zz - q) ** 2 + 2 * off) / 6.0)
+    a, b, c = (xx - q) / p, (yy - q) / p, (zz - q) / p
+    d, e, f = xy / p, xz / p, yz / p
+    half = 0.5 * (a * (b * c - f * f) - d * (d * c - f * e) + e * (d * f - b * e))
+    phi = math.acos(min(max(half, -1.0), 1.0)) / 3.0
+    largest = q + 2 * p * math.cos(phi)
+    least = q + 2 * p * math.cos(phi + 2 * math.pi / 3)
+    return least, 3 * q - largest - least
+
+
+@njit(cache=True, nogil=True)
+def _eigenvector(m, value, out):  # type: ignore[no-untyped-def]
+    """Write the unit eigenvector of ``m = (xx, yy, zz, xy, xz, yz)`` for its simple
+    eigenvalue ``value`` into ``out`` (3,): the longest cross product of two rows of
+    ``m - value I`` (False if all vanish)."""
+    xx, yy, zz, xy, xz, yz = m
+    r0 = (xx - value, xy, xz)
+    r1 = (xy, yy - value, yz)
+    r2 = (xz, yz, zz - value)
+    best = 0.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        cx = u[1] * v[2] - u[2] * v[1]
+        cy = u[2] * v[0] - u[0] * v[2]
+        cz = u[0] * v[1] - u[1] * v[0]
+        norm = math.sqrt(cx * cx + cy * cy + cz * cz)
+        if norm > best:
+            best = norm
+            out[0], out[1], out[2] = cx / norm, cy / norm, cz / norm
+    return best > 0.0
 
 
 def merge_close(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:

@@ -7,7 +7,9 @@ import pytest
 
 from slicer_core.errors import ParameterError
 from slicer_core.projection import (
+    _eigenvector,
     _nearest_column_neighbour,
+    _two_least_eigenvalues,
     merge_close,
     merge_groups,
     project_points,
@@ -329,3 +331,101 @@ def test_merge_groups_is_its_definition_bit_for_bit(ties: str) -> None:
         want_merged, want_group = _reference_merge_groups(points, tolerance)
         assert merged.tobytes() == want_merged.tobytes()
         assert group.tolist() == want_group.tolist()
+
+
+def _grid_plane(step: float, extent: float, seed: int) -> np.ndarray:
+    """(n, 2) jittered grid points of spacing about ``step`` over [-extent, extent]^2."""
+    rng = np.random.default_rng(seed)
+    ticks = np.arange(-extent, extent, step)
+    xy = np.stack(np.meshgrid(ticks, ticks), axis=-1).reshape(-1, 2)
+    return xy + rng.uniform(-0.3 * step, 0.3 * step, xy.shape)
+
+
+def test_no_virtual_edge_from_a_face_in_the_slab_to_the_wall_rising_from_it() -> None:
+    # A plate's top face 2 spacings below the plane and a wall rising from it across the plane
+    # (the base of plate-0's wall at t = 6 s: a fan of edges from the face to the wall
+    # crossed the plane in the air beside it, and the section's ring never closed).
+    step = 0.05
+    face = _grid_plane(step, 1.0, 1)
+    face = np.c_[face[face[:, 0] > 0.0], np.full(np.count_nonzero(face[:, 0] > 0.0), -0.1)]
+    yz = _grid_plane(step, 1.0, 2)
+    yz = yz[yz[:, 1] > -0.1]
+    wall = np.c_[np.zeros(len(yz)), yz]  # rising from the face (z = -0.1) across z = 0
+    points = np.vstack([face, wall])
+    kwargs = {"method": "compound", "column_radius": 0.5, "edge_slack": 2 * step}
+    spacing = np.full(len(points), step)
+    projected, has_edge = project_points(points, 0.0, spacing=spacing, **kwargs)  # type: ignore[arg-type]
+    old, had_edge = project_points(points, 0.0, **kwargs)  # type: ignore[arg-type]
+    # Every edge made crosses the plane on the wall (within two spacings), ...
+    assert np.abs(projected[has_edge, 0]).max() < 2 * step
+    assert np.abs(old[had_edge, 0]).max() > 4 * step  # (the slope rule alone: in the air)
+    # ... and the wall's points about the plane keep theirs.
+    on_wall = has_edge[len(face) :]
+    assert on_wall[np.abs(wall[:, 2]) < 0.1].mean() > 0.9
+
+
+def test_a_level_face_lifted_across_the_plane_by_noise_makes_no_long_edges() -> None:
+    # plate-0 patchy (noise 0.15 s), layer 0: the plate's bottom lies at the plane and
+    # noise scatters its points to both sides; edges along it, judged only against its
+    # (level) tangent planes, turned the whole face into edge points (10x slower).
+    step = 0.05
+    rng = np.random.default_rng(6)
+    xy = _grid_plane(step, 1.0, 5)
+    points = np.c_[xy, rng.normal(-0.4 * step, 0.3 * step, size=len(xy))]  # 9% above
+    kwargs = {"method": "compound", "column_radius": 1.0, "edge_slack": 2 * step}
+    spacing = np.full(len(points), step)
+    _, judged = project_points(points, 0.0, spacing=spacing, **kwargs)  # type: ignore[arg-type]
+    _, sloped = project_points(points, 0.0, **kwargs)  # type: ignore[arg-type]
+    assert np.all(sloped[judged])  # no edge beyond the slope rule's
+
+
+def test_an_edge_across_to_the_other_wall_gives_way_to_one_along_its_own() -> None:
+    # thin-pipe-3 (walls 3 spacings apart), layer 9: where the inner wall had a gap under
+    # the plane, its points above took partners on the outer wall (the nearest across
+    # the plane); those edges leave the outer wall's tangent plane steeply and are not
+    # made, and without a partner on their own wall the points were lost to the section
+    # and its hole never closed.
+    step = 0.05
+
+    def wall(x: float, seed: int) -> np.ndarray:  # a band 5 spacings either side of z = 0
+        yz = _grid_plane(step, 1.0, seed)
+        yz = yz[np.abs(yz[:, 1]) < 5 * step]
+        return np.c_[np.full(len(yz), x), yz]
+
+    wall_a = wall(0.0, 7)
+    wall_a = wall_a[~((wall_a[:, 2] < 0.0) & (np.abs(wall_a[:, 1]) < 4 * step))]  # a gap
+    points = np.vstack([wall_a, wall(5 * step, 8)])
+    kwargs = {"method": "compound", "column_radius": 0.5, "edge_slack": 2 * step}
+    spacing = np.full(len(points), step)
+    projected, has_edge = project_points(points, 0.0, spacing=spacing, **kwargs)  # type: ignore[arg-type]
+    old, had_edge = project_points(points, 0.0, **kwargs)  # type: ignore[arg-type]
+    crossed = had_edge & (points[:, 0] == 0.0) & (old[:, 0] > 2 * step)
+    assert crossed.any()  # (the slope rule alone: wall A's points cut on wall B)
+    # Those points keep an edge, along their own wall, ...
+    assert has_edge[crossed].all()
+    assert np.abs(projected[crossed, 0]).max() < 0.5 * step
+    # ... and every edge made crosses the plane on a wall.
+    off = np.minimum(np.abs(projected[:, 0]), np.abs(projected[:, 0] - 5 * step))
+    assert off[has_edge].max() < 0.5 * step
+
+
+def test_the_closed_form_eigen_solution_is_numpys() -> None:
+    # The tangent planes' fit solves the 3 x 3 scatter in closed form (np.linalg.eigh
+    # was most of a band's projection): the two least eigenvalues and the normal agree.
+    rng = np.random.default_rng(9)
+    for k in range(2000):
+        points = rng.normal(size=(20, 3)) * rng.uniform(0.01, 1.0, 3)
+        points = points @ np.linalg.qr(rng.normal(size=(3, 3)))[0] * 10 ** rng.uniform(-5, 2)
+        if k % 7 == 0:
+            points[:, 2] = 0.0  # a level plane: a diagonal block
+        centred = points - points.mean(axis=0)
+        scatter = centred.T @ centred
+        values, vectors = np.linalg.eigh(scatter)
+        packed = tuple(scatter[i, j] for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))
+        least, middle = _two_least_eigenvalues(packed)
+        assert least == pytest.approx(values[0], abs=1e-11 * values[2])
+        assert middle == pytest.approx(values[1], abs=1e-11 * values[2])
+        if values[0] < 0.1 * values[1]:
+            normal = np.zeros(3)
+            assert _eigenvector(packed, least, normal)
+            assert abs(normal @ vectors[:, 0]) == pytest.approx(1.0, abs=1e-9)
