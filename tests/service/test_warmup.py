@@ -84,11 +84,13 @@ def test_readyz_is_503_while_warming_then_200_and_jobs_run(tmp_path: Path) -> No
         job_id = submitted.json()["id"]
 
         while True:
+            # the job first: readiness never goes back, so a job seen running before a 503
+            # started while warming (the other order races the warm-up's end on a busy machine)
+            job = httpx.get(f"{base}/v1/jobs/{job_id}", timeout=10).json()
             ready = httpx.get(f"{base}/readyz", timeout=10)
             if ready.status_code == 200:
                 break
             assert ready.status_code == 503 and "warming up" in ready.json()["detail"]
-            job = httpx.get(f"{base}/v1/jobs/{job_id}", timeout=10).json()
             assert job["status"] == "queued", "no job starts before the kernels are warm"
             assert time.monotonic() < deadline, "never ready"
             time.sleep(0.5)
