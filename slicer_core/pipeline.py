@@ -79,7 +79,7 @@ def slice_point_cloud(
     ParameterError
         A plan beyond ``parameters.max_layers``.
     """
-    with _kernels_loading(processes):
+    with kernels_loading(processes):
         plan = plan_slice(points, parameters)
     if progress is not None:
         progress(0, plan.layers)
@@ -94,7 +94,7 @@ def slice_point_cloud(
 
 
 @contextmanager
-def _kernels_loading(processes: int | None) -> Iterator[None]:
+def kernels_loading(processes: int | None) -> Iterator[None]:
     """With layers to be sliced on forked processes, load the kernels a slice calls on a
     second thread while the block runs (the plan: mostly sorting and a neighbour search
     that release the GIL), and wait for it at the end, before any fork.
@@ -269,21 +269,7 @@ def plan_rows(
     resolution = resolve_rows(rows, parameters, z_offset=z_offset, sample=sample)
     if resolution is None:
         return _plan_sorted(rows.rows(0, len(rows)), parameters, z_offset, sample)
-    starts, stops = sorted_bounds(rows, *resolution.slab_faces())
-    band_starts, band_stops = starts, stops
-    if resolution.banded:
-        band_starts, band_stops = sorted_bounds(rows, *resolution.band_faces())
-    return SlicePlan(
-        rows,
-        None,
-        resolution.heights,
-        starts,
-        stops,
-        band_starts,
-        band_stops,
-        resolution.resolved,
-        resolution.profile,
-    )
+    return resolution.plan(rows, lambda faces: sorted_bounds(rows, *faces))
 
 
 @dataclass(frozen=True)
@@ -319,6 +305,31 @@ class RowsResolution:
     def band_faces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The lower and upper faces ``(L,)`` of the section bands."""
         return slab_faces(self.heights, self.resolved.section_band / 2, self.scale)
+
+    def plan(
+        self,
+        rows: Rows,
+        bounds: Callable[
+            [tuple[NDArray[np.float64], NDArray[np.float64]]],
+            tuple[NDArray[np.intp], NDArray[np.intp]],
+        ],
+    ) -> SlicePlan:
+        """The plan of ``rows`` whose slab and band bounds ``(L,)`` are ``bounds(faces)``."""
+        starts, stops = bounds(self.slab_faces())
+        band_starts, band_stops = starts, stops
+        if self.banded:
+            band_starts, band_stops = bounds(self.band_faces())
+        return SlicePlan(
+            rows,
+            None,
+            self.heights,
+            starts,
+            stops,
+            band_starts,
+            band_stops,
+            self.resolved,
+            self.profile,
+        )
 
 
 def resolve_rows(

@@ -138,22 +138,7 @@ def part_plan(
         upper[span] = rows.bounds(faces[1][span], "right")
         return lower, upper
 
-    starts, stops = bounds(resolution.slab_faces())
-    band_starts, band_stops = starts, stops
-    if resolution.banded:
-        band_starts, band_stops = bounds(resolution.band_faces())
-    plan = SlicePlan(
-        rows,
-        None,
-        resolution.heights,
-        starts,
-        stops,
-        band_starts,
-        band_stops,
-        resolution.resolved,
-        resolution.profile,
-    )
-    return plan, meta
+    return resolution.plan(rows, bounds), meta
 
 
 def part_key(prefix: str, first: int) -> str:

@@ -9,10 +9,8 @@ the one ``slice_point_cloud`` computes for the whole cloud in memory.
 
 from __future__ import annotations
 
-import contextlib
 import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +18,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slicer_core.bands import SAMPLE, WINDOW_ROWS
-from slicer_core.forked import fork_available
 from slicer_core.io.buckets import BAND_BUCKET_ROWS, Buckets, bucket_into
 from slicer_core.io.store import (
     BANDED_BYTES,
@@ -163,24 +160,6 @@ def slice_stream(
     )
 
 
-@contextlib.contextmanager
-def _kernels_loading(processes: int | None) -> Iterator[None]:
-    """With layers to be sliced on forked processes, load the kernels a slice calls
-    (``kernels.load_cloud_kernels``) on a second thread while the block runs (the file
-    read into the store: mostly I/O and sorts that release the GIL), and wait for it
-    at the end, before any fork: the workers of every window of layers inherit them
-    instead of each loading those its first layer does not reach."""
-    if processes is None or processes < 2 or not fork_available():
-        yield
-        return
-    from slicer_core.kernels import load_cloud_kernels
-
-    with ThreadPoolExecutor(1, thread_name_prefix="slicer-kernels") as pool:
-        loading = pool.submit(load_cloud_kernels)
-        yield
-        loading.result()
-
-
 def is_banded(
     path: str | os.PathLike[str],
     *,
@@ -222,8 +201,10 @@ def slice_file(
     in-memory path would read). Raises as ``load_point_cloud`` and
     ``slice_point_cloud`` do. ``processes`` as for ``slice_layers`` (the CLI's).
     """
+    from slicer_core.pipeline import kernels_loading
+
     with scratch_folder(scratch) as folder:
-        with open_stream(path, format=format) as stream, _kernels_loading(processes):
+        with open_stream(path, format=format) as stream, kernels_loading(processes):
             store, z_offset = store_cloud(stream, parameters, folder, bucket_rows=bucket_rows)
             source = stream.source()
         if stored is not None:
