@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from slicer_core._sheet_kernel import second_sheets
 from slicer_core._support_kernel import nearest_index, unsupported_stretches
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
@@ -105,12 +106,18 @@ COMPACT = 0.3
 # plane, one more than HEIGHT_FIELD_SPACINGS spacings higher or lower. Measured (8
 # neighbours, 2 spacings): lidar-simple.las 0.02, noisy synthetic terrains 0 to 0.001;
 # closed ellipsoids as flat as their band 0.53 to 0.76, one-sided scans 0.32
-# (bunny-scan) to 0.72 (pcl-colored-cloud). At most HEIGHT_FIELD_SAMPLE points are
+# (bunny-scan) to 0.72 (pcl-colored-cloud) in bands holding the whole cloud; over the
+# whole cloud (along their up axis) every other real file 0.22 (pcl-colored-cloud,
+# a nearly flat patch seen at a slant) to 1.0. At most HEIGHT_FIELD_SAMPLE points are
 # asked (every one is a neighbour).
 HEIGHT_FIELD_NEIGHBORS = 8
 HEIGHT_FIELD_SPACINGS = 2.0
 HEIGHT_FIELD_SHARE = 0.1
 HEIGHT_FIELD_SAMPLE = 20_000
+# The test is a fact of the whole cloud, decided once in the plan (see one_sheet) from
+# at most this many of its points: every k-th by height, their spacing sqrt(k) times
+# the cloud's (a thinned surface sample).
+SHEET_POINTS = 100_000
 _HEIGHT_FIELD = (
     f"{OPEN_SURFACE}: the cloud is one sheet over the layer plane (a height field seen"
     " from one side, as terrain), which bounds no solid"
@@ -126,7 +133,7 @@ def layer_sections(
     params: ResolvedParameters,
     *,
     support: NDArray[np.float64] | None = None,
-    columns: NDArray[np.float64] | None = None,
+    sheet: bool = False,
 ) -> tuple[Contour, ...]:
     """A layer's contours: closed sections forming a valid polygon set, then open curves.
 
@@ -151,10 +158,9 @@ def layer_sections(
         The xy of every point of the band (projected or not): where the data is. A
         ring that closes across a long stretch with no such point near it is an open
         surface.
-    columns : (m, 3) float64, optional
-        The band's points, given only where the band holds the whole cloud (every
-        column of points complete): where they are a height field over the plane
-        (:func:`is_height_field`), every ring is an open surface.
+    sheet : bool
+        The cloud is one sheet over the layer plane (:func:`one_sheet`, decided once
+        for the whole cloud): every curve is an open surface.
 
     Returns
     -------
@@ -167,7 +173,7 @@ def layer_sections(
         return ()
     where = projected if support is None else support
     radii = None if spacing is None else cluster_radius(spacing, params.section_band)
-    if columns is not None and is_height_field(columns, params.point_spacing):
+    if sheet:
         return _sheet_curves(projected, spacing, radii, params, where)
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
@@ -543,20 +549,46 @@ def _without_chords(
     return kept_rings, kept_members
 
 
+def sheet_stride(count: int) -> int:
+    """The k of :func:`one_sheet`'s sample of a cloud of ``count`` points: every k-th
+    point by height, at most ``SHEET_POINTS`` of them."""
+    return max(1, -(-count // SHEET_POINTS))
+
+
+def one_sheet(sample: NDArray[np.float64], spacing: float, stride: int) -> bool:
+    """True when a cloud is one sheet over the layer plane (a height field seen from one
+    side, as terrain): every layer's curves are then open surfaces, whatever the
+    layer's band holds (a height field taller than the band has rings in its lower
+    and upper layers otherwise).
+
+    Parameters
+    ----------
+    sample : (m, 3) float64
+        Every ``stride``-th point of the cloud sorted by height (see
+        :func:`sheet_stride`).
+    spacing : float
+        The cloud's point spacing (the sample's is ``sqrt(stride)`` times it).
+    stride : int
+
+    A flat cloud (no extent across the plane) is not one: its points lie in the plane
+    (an outline given as points), and the paper's rule applies.
+    """
+    if len(sample) < 2 or float(np.ptp(sample[:, 2])) <= 0.0:
+        return False
+    return is_height_field(sample, spacing * math.sqrt(stride))
+
+
 def is_height_field(points: NDArray[np.float64], spacing: float) -> bool:
     """True when ``points`` ``(n, 3)`` are one sheet over the xy plane (see
     ``HEIGHT_FIELD_SHARE``): a surface seen from one side along z, with no closed
     section. ``spacing``: the cloud's point spacing."""
-    from scipy.spatial import cKDTree  # here: scipy's import is slow, and rarely needed
-
     n = len(points)
     k = min(HEIGHT_FIELD_NEIGHBORS, n - 1)
     if k < 1:
         return False
-    asked = points[:: -(-n // HEIGHT_FIELD_SAMPLE)]
-    _, near = cKDTree(points[:, :2]).query(asked[:, :2], k + 1)
-    rise = np.abs(points[near[:, 1:], 2] - asked[:, None, 2]).max(axis=1)
-    sheets = np.count_nonzero(rise > HEIGHT_FIELD_SPACINGS * spacing)
+    asked = np.arange(0, n, -(-n // HEIGHT_FIELD_SAMPLE), dtype=np.intp)
+    xyz = np.ascontiguousarray(points, dtype=np.float64)
+    sheets = second_sheets(xyz, asked, k, HEIGHT_FIELD_SPACINGS * spacing)
     return bool(sheets < HEIGHT_FIELD_SHARE * len(asked))
 
 
