@@ -33,6 +33,7 @@ KERNEL_MODULES = (
     "slicer_core.tangents",
     "slicer_core.projection",
     "slicer_core._support_kernel",
+    "slicer_core._sheet_kernel",
 )
 
 Kind = Literal["mesh", "cloud"]
