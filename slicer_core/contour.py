@@ -8,7 +8,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from slicer_core import _trace_kernel
+from slicer_core import _opening_kernel, _trace_kernel
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.topology import points_in_ring, ring_edges, ring_perimeter, signed_area
 
@@ -237,7 +237,7 @@ def _judge(
     width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
-    doubled = _doubled_share(ring, min_width / 2.0) if min_width > 0.0 else 0.0
+    doubled = _doubled_over(ring, min_width / 2.0) if min_width > 0.0 else 0.0
     if doubled > _DOUBLED_SHARE:
         return TracedRing(
             ring, False, f"the ring doubles back along its points over {doubled:.0%} of its length"
@@ -251,6 +251,21 @@ def _judge(
                 ring, False, f"the ring left {stray} of {len(points)} class points outside"
             )
     return TracedRing(ring, True, None)
+
+
+def _doubled_over(ring: NDArray[np.float64], half: float) -> float:
+    """``_doubled_share`` where it may exceed ``_DOUBLED_SHARE``, else a bound under it.
+
+    The numba bound (``_opening_kernel.uncertain_share``: the share of edges whose
+    midpoints are not certainly inside the opening) settles most rings without the two
+    GEOS buffers (about 1 ms a ring); only a ring it leaves above the threshold is
+    measured exactly, which gives the same decision and, for a rejected ring, the
+    same share in its reason.
+    """
+    bound = float(_opening_kernel.uncertain_share(ring, half, _DOUBLED_REACH))
+    # (a bound within rounding of the threshold is measured too: sums of lengths in
+    # another order may differ in their last bits)
+    return bound if bound < _DOUBLED_SHARE - 1e-9 else _doubled_share(ring, half)
 
 
 def _doubled_share(ring: NDArray[np.float64], half: float) -> float:

@@ -24,6 +24,7 @@ import numpy as np
 KERNEL_MODULES = (
     "slicer_core._grid",
     "slicer_core._ring_kernel",
+    "slicer_core._opening_kernel",
     "slicer_core._distance_kernel",
     "slicer_core._knn_kernel",
     "slicer_core._trace_kernel",
