@@ -261,28 +261,54 @@ def _curves_apart(
     order = np.argsort(labels, kind="stable")
     pieces = sorted(np.split(order, np.flatnonzero(np.diff(labels[order])) + 1), key=len)
     parts: list[tuple[NDArray[np.intp], TracedRing]] = []
+    walls: list[bool] = []  # an inner wall found in a part (judged by _trace_class)
     left_open = 0
     for part in reversed(pieces):
         traced_part = _trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH)
         left_open += sum(len(m) for m, traced in traced_part if not traced.closed)
         parts.extend(traced_part)
+        whole = traced_part[0][1].closed and len(traced_part[0][0]) == len(part)
+        walls.extend(whole and k > 0 for k in range(len(traced_part)))
         if left_open > (1.0 - APART_CLOSED) * len(group):
             return None
     if _misses_points(projected, group, parts, params):
         return None
-    wide = APART_WIDTH * params.point_spacing
-    rings = []
-    for members, traced in parts:
-        ring = traced.points
-        if not traced.closed:
-            continue
-        if 2.0 * abs(signed_area(ring)) < wide * ring_perimeter(ring):
-            return None  # a strip around a piece of an open curve, not a section
-        starts, ends = ring_edges(ring)
-        if float(np.hypot(*(ends - starts).T).max()) > CHORD_RADII * _reach(radii, members, params):
-            return None  # a walk that cut across its curve
-        rings.append(ring)
-    return parts if not valid_rings(rings).dropped else None
+    checked = []
+    for (members, traced), wall in zip(parts, walls, strict=True):
+        judged = traced.closed and not wall
+        fault = _apart_fault(traced, members, radii, params) if judged else None
+        if fault is not None:
+            # a strip or a cut across: the split is wrong where the part is large; a
+            # small one (a bit of a clump) is left open, within the share left open
+            if len(members) >= APART_PART * len(group):
+                return None
+            left_open += len(members)
+            if left_open > (1.0 - APART_CLOSED) * len(group):
+                return None
+            traced = TracedRing(traced.points, False, fault)
+        checked.append((members, traced))
+    rings = [traced.points for _, traced in checked if traced.closed]
+    return checked if not valid_rings(rings).dropped else None
+
+
+def _apart_fault(
+    traced: TracedRing,
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64],
+    params: ResolvedParameters,
+) -> str | None:
+    """Why the closed ring of a part of a split class is no section, or None: a strip
+    around a piece of an open curve (narrower on average than ``APART_WIDTH``
+    spacings), or a walk that cut across its curve (a step longer than
+    ``CHORD_RADII`` radii r)."""
+    ring = traced.points
+    width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
+    if width < APART_WIDTH * params.point_spacing:
+        return f"a strip {width:.3g} wide beside the curves of its class, not a section"
+    starts, ends = ring_edges(ring)
+    if float(np.hypot(*(ends - starts).T).max()) > CHORD_RADII * _reach(radii, members, params):
+        return "the walk cut across the curves of its class"
+    return None
 
 
 def _assembled(
