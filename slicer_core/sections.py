@@ -926,9 +926,7 @@ def _trace_class(
     if radii is None or depth == 0 or len(members) < 6:
         return [(members, traced)]
     if traced.closed:
-        ring = traced.points
-        d = distances_to_segments(projected[members], *ring_edges(ring))
-        inside = points_in_ring(projected[members], ring)
+        inside, d = _inside_and_depth(projected[members], traced)
         inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
         if len(inner) <= INNER_WALL_SHARE * len(members):
             return [(members, traced)]
@@ -957,6 +955,24 @@ def _trace_class(
     if len(parts) > 1 and any(ring.closed for _, ring in parts):
         return parts
     return [(members, traced)]
+
+
+def _inside_and_depth(
+    points: NDArray[np.float64], traced: TracedRing
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which of a class's points ``(m, 2)`` lie inside its closed ring, and every
+    point's distance to it ``(m,)``; what the ring's judge found is not found again."""
+    if traced.inside is None or traced.outside_depth is None:
+        return points_in_ring(points, traced.points), distances_to_segments(
+            points, *ring_edges(traced.points)
+        )
+    depth = np.empty(len(points))
+    depth[~traced.inside] = traced.outside_depth
+    if traced.inside.any():
+        depth[traced.inside] = distances_to_segments(
+            points[traced.inside], *ring_edges(traced.points)
+        )
+    return traced.inside, depth
 
 
 def _trace_subclasses(

@@ -1,4 +1,6 @@
-"""The doubled-ring bound of contour's judge (``_opening_kernel``) against GEOS's buffers."""
+"""The judge's shortcuts against what they replace: the doubled-ring bound
+(``_opening_kernel``) against GEOS's buffers, the walk's median, the inner-wall check's
+reuse of the judge's distances."""
 
 from __future__ import annotations
 
@@ -11,7 +13,10 @@ import shapely
 
 from slicer_core import contour
 from slicer_core._opening_kernel import sure_edges, uncertain_share
-from slicer_core.contour import trace_contour
+from slicer_core.accuracy import distances_to_segments
+from slicer_core.contour import _median, trace_contour
+from slicer_core.sections import _inside_and_depth
+from slicer_core.topology import points_in_ring, ring_edges
 
 Ring = tuple[np.ndarray, float]
 
@@ -146,3 +151,28 @@ def test_a_wide_ring_is_settled_without_geos_and_a_thin_arm_is_not() -> None:
     share = contour._doubled_share(ring, 0.02)
     assert share > 0.5
     assert uncertain_share(ring, 0.02, contour._DOUBLED_REACH) >= share - 1e-12
+
+
+def test_the_walks_median_is_numpys() -> None:
+    rng = np.random.default_rng(5)
+    for size in [*range(1, 40), 365, 366, 3201]:
+        values = rng.random(size) * 10.0 ** rng.uniform(-6, 3)
+        if size % 3 == 0:
+            values = np.round(values, 2)  # ties
+        assert _median(values) == float(np.median(values))
+
+
+def test_the_inner_wall_check_gets_the_judges_inside_and_depths() -> None:
+    # A ring closed by trace_contour carries its class points' inside flags and the
+    # outside ones' distances: with the inside ones' added, the same arrays as
+    # computed afresh (bit for bit).
+    rng = np.random.default_rng(9)
+    angles = rng.uniform(0.0, 2.0 * math.pi, 400)
+    radius = np.where(rng.random(400) < 0.7, 1.0, 0.8) + rng.normal(0.0, 0.01, 400)
+    points = np.c_[radius * np.cos(angles), radius * np.sin(angles)]
+    traced = trace_contour(points, neighbors=8, max_step=0.3, stop_distance=0.05, min_width=0.02)
+    assert traced.closed and traced.inside is not None
+    inside, depth = _inside_and_depth(points, traced)
+    assert inside.any() and not inside.all()
+    assert np.array_equal(inside, points_in_ring(points, traced.points))
+    assert np.array_equal(depth, distances_to_segments(points, *ring_edges(traced.points)))
