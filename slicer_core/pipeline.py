@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -28,7 +27,7 @@ from slicer_core.bands import (
     windows,
 )
 from slicer_core.errors import ParameterError, PointCloudError, SlicerError
-from slicer_core.forked import fork_available, forked_map
+from slicer_core.forked import fork_available, forked_map, usable_cpus
 from slicer_core.layers import height_order, plan_heights, slab_bounds, slab_faces
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.placement import place
@@ -422,9 +421,9 @@ def slice_layers(
     """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one, in order.
 
     Layers are independent and their kernels release the GIL, so they are sliced on
-    ``threads`` threads (default: the CPU count, at most ``MAX_THREADS``); the result
-    does not depend on the number. An exception from ``progress`` stops the slice
-    (layers not started are dropped) and propagates.
+    ``threads`` threads (default: the CPUs this process may use, at most
+    ``MAX_THREADS``); the result does not depend on the number. An exception from
+    ``progress`` stops the slice (layers not started are dropped) and propagates.
 
     With ``processes`` of 2 or more where processes can be forked (Linux), the
     layers are sliced on that many forked processes instead (see
@@ -480,7 +479,7 @@ def _slice_range(
 ) -> list[Layer]:
     if forks > 1 and stop - first > forks:
         return _slice_forked(plan, first, stop, progress, forks)
-    count = max(1, min(threads or os.cpu_count() or 1, MAX_THREADS, stop - first))
+    count = max(1, min(threads or usable_cpus(), MAX_THREADS, stop - first))
     pool = ThreadPoolExecutor(count, thread_name_prefix="slicer-layer") if count > 1 else None
     try:
         if pool is None:
