@@ -248,11 +248,12 @@ def _judge(
         return TracedRing(ring, False, "the walk found no admissible next point")
     if status != _trace_kernel.CLOSED:
         return TracedRing(ring, False, "the walk did not return to its seed within the step limit")
-    if len(ring) < 3 or signed_area(ring) == 0.0:
+    area = signed_area(ring) if len(ring) >= 3 else 0.0
+    if area == 0.0:
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
-    width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
+    width = 2.0 * abs(area) / ring_perimeter(ring)
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
     doubled = _doubled_over(ring, min_width / 2.0) if min_width > 0.0 else 0.0
