@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import multiprocessing
 import os
@@ -26,23 +25,8 @@ from service.workers.spec import JobSpec
 
 log = logging.getLogger("slicer.supervisor")
 
-PRELOAD = ["service.workers.runner", "service.workers.inspect", "service.storage.local", "sqlite3"]
-# The PostgreSQL driver, preloaded where it is installed (the ``postgres`` extra).
-POSTGRES_DRIVER = "psycopg"
+PRELOAD = ["service.workers.runner", "service.workers.inspect"]
 WARMUP = "service.workers.warmup"  # preloaded last: compiles or loads the kernels
-
-
-def preloaded_modules(*, warm: bool = True) -> list[str]:
-    """The modules the forkserver imports before it forks any job process: the job's and
-    the upload check's code, every input reader, the local result store and the
-    database drivers (so that no job imports a module, and no first job compiles its
-    bytecode), then the warm-up."""
-    from slicer_core.io import reader_modules
-
-    modules = [*PRELOAD, *reader_modules()]
-    if importlib.util.find_spec(POSTGRES_DRIVER) is not None:
-        modules.append(POSTGRES_DRIVER)
-    return [*modules, WARMUP] if warm else modules
 
 
 def process_context(*, warm: bool = True) -> ForkServerContext:
@@ -52,7 +36,7 @@ def process_context(*, warm: bool = True) -> ForkServerContext:
     """
     context = multiprocessing.get_context("forkserver")
     assert isinstance(context, ForkServerContext)
-    context.set_forkserver_preload(preloaded_modules(warm=warm))
+    context.set_forkserver_preload([*PRELOAD, WARMUP] if warm else PRELOAD)
     return context
 
 
