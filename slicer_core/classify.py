@@ -149,6 +149,37 @@ def _square(tangents, p, q, dx, dy):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
+def _continues(points, tangents, lateral, slant, grid, p, dx, dy):  # type: ignore[no-untyped-def]
+    """True when p's curve goes on towards ``(dx, dy)``: a point lies on p's tangent
+    line (within ``lateral[p]`` or ``slant`` of its distance) ahead of p in that
+    direction, nearer along the line than ``(dx, dy)``. A step that leaves its curve
+    there goes sideways to another curve (two tubes nearly touching); at a corner the
+    samples miss, the last point of one side has no such point."""
+    start, items, x0, y0, cell, nx, ny = grid
+    tx, ty = tangents[p, 0], tangents[p, 1]
+    along = dx * tx + dy * ty
+    if along < 0.0:
+        tx, ty, along = -tx, -ty, -along
+    px, py = points[p, 0], points[p, 1]
+    i0, j0 = cell_of(px - along, py - along, x0, y0, cell, nx, ny)
+    i1, j1 = cell_of(px + along, py + along, x0, y0, cell, nx, ny)
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            c = i * ny + j
+            for e in range(start[c], start[c + 1]):
+                w = items[e]
+                wx = points[w, 0] - px
+                wy = points[w, 1] - py
+                ahead = wx * tx + wy * ty
+                if ahead <= 0.0 or ahead >= along:
+                    continue
+                off = abs(wx * ty - wy * tx)
+                if off <= lateral[p] or off <= slant * np.sqrt(wx * wx + wy * wy):
+                    return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _components_along(points, radii, tangents, lateral, slant, parallel):  # type: ignore[no-untyped-def]
     """``_components`` without the joins across the curve (see ``classify_points``)."""
     n = points.shape[0]
@@ -183,7 +214,9 @@ def _components_along(points, radii, tangents, lateral, slant, parallel):  # typ
                             continue
                         if off_p and off_q and _square(tangents, p, q, dx, dy):
                             continue
-                    elif off_p or off_q:
+                    elif _across(tangents, lateral, 0.0, p if known_p else q, dx, dy):
+                        # one end knows the direction: the other (in a clump, at a
+                        # corner) lies within the noise of its tangent line
                         continue
                     elif not (known_p or known_q):
                         # neither knows the curve's direction: only as close as the
@@ -191,6 +224,13 @@ def _components_along(points, radii, tangents, lateral, slant, parallel):  # typ
                         lone = lateral[p] + lateral[q]
                         if dx * dx + dy * dy > lone * lone:
                             continue
+                    # a step that leaves an end's curve where that curve goes on: to
+                    # another curve (at a corner the samples miss, no point goes on)
+                    grid = (start, items, x0, y0, cell, nx, ny)
+                    if off_p and _continues(points, tangents, lateral, slant, grid, p, dx, dy):
+                        continue
+                    if off_q and _continues(points, tangents, lateral, slant, grid, q, -dx, -dy):
+                        continue
                     a = _root(parent, p)
                     b = _root(parent, q)
                     if a != b:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from slicer_core import _trace_kernel
+from slicer_core import _opening_kernel, _trace_kernel
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.topology import points_in_ring, ring_edges, ring_perimeter, signed_area
 
@@ -43,11 +43,19 @@ class TracedRing:
     closed : bool
     reason : str or None
         Why the ring is open, None when closed.
+    inside : (m,) bool or None
+        For a ring closed by ``trace_contour``: which class points lie inside it
+        (``points_in_ring``), as its judge found them, so that they need not be
+        found again.
+    outside_depth : (m - inside.sum(),) float64 or None
+        ... and the distances of the others to the ring (``distances_to_segments``).
     """
 
     points: NDArray[np.float64]
     closed: bool
     reason: str | None
+    inside: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
+    outside_depth: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
 
 
 def trace_contour(
@@ -188,6 +196,16 @@ def _steps(max_step: float | NDArray[np.float64], m: int) -> NDArray[np.float64]
     return steps
 
 
+def _median(values: NDArray[np.float64]) -> float:
+    """``np.median`` of ``(m,)`` float64 values, m >= 1 (the same value, from the same
+    partition), without its overhead (0.1 ms a call, 5 % of a thin-layer slice)."""
+    middle = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, middle)[middle])
+    low, high = np.partition(values, (middle - 1, middle))[middle - 1 : middle + 1]
+    return float((low + high) / 2.0)
+
+
 def _walk(
     points: NDArray[np.float64],
     k: int,
@@ -199,9 +217,9 @@ def _walk(
     max_backtracks: int = -1,
 ) -> tuple[NDArray[np.int64], int]:
     """One walk of the kernel: ``(path, status)``; -1 picks the outer walk's defaults."""
-    extent = float(np.ptp(points, axis=0).max())
+    extent = float((points.max(axis=0) - points.min(axis=0)).max())  # np.ptp's value
     # The kernel's grids: cells of the typical r (a query spans ceil(r / cell) cells).
-    cell = max(float(np.median(steps)), extent / 2048.0, 1e-12)
+    cell = max(_median(steps), extent / 2048.0, 1e-12)
     path: NDArray[np.int64]
     path, status = _trace_kernel.trace(
         points,
@@ -230,27 +248,45 @@ def _judge(
         return TracedRing(ring, False, "the walk found no admissible next point")
     if status != _trace_kernel.CLOSED:
         return TracedRing(ring, False, "the walk did not return to its seed within the step limit")
-    if len(ring) < 3 or signed_area(ring) == 0.0:
+    area = signed_area(ring) if len(ring) >= 3 else 0.0
+    if area == 0.0:
         return TracedRing(ring, False, "the ring closed with fewer than 3 points")
     if not shapely.LinearRing(ring).is_simple:
         return TracedRing(ring, False, "the walk closed on itself into a non-simple ring")
-    width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
+    width = 2.0 * abs(area) / ring_perimeter(ring)
     if width < min_width:
         return TracedRing(ring, False, f"the ring is a sliver {width:.3g} wide, not a section")
-    doubled = _doubled_share(ring, min_width / 2.0) if min_width > 0.0 else 0.0
+    doubled = _doubled_over(ring, min_width / 2.0) if min_width > 0.0 else 0.0
     if doubled > _DOUBLED_SHARE:
         return TracedRing(
             ring, False, f"the ring doubles back along its points over {doubled:.0%} of its length"
         )
-    outside = ~points_in_ring(points, ring)
+    inside = points_in_ring(points, ring)
+    outside = ~inside
+    depth = np.zeros(0)
     if outside.any():
-        far = distances_to_segments(points[outside], *ring_edges(ring)) > steps[outside]
-        stray = int(far.sum())
+        depth = distances_to_segments(points[outside], *ring_edges(ring))
+        stray = int((depth > steps[outside]).sum())
         if stray > _STRAY_FRACTION * len(points):
             return TracedRing(
                 ring, False, f"the ring left {stray} of {len(points)} class points outside"
             )
-    return TracedRing(ring, True, None)
+    return TracedRing(ring, True, None, inside, depth)
+
+
+def _doubled_over(ring: NDArray[np.float64], half: float) -> float:
+    """``_doubled_share`` where it may exceed ``_DOUBLED_SHARE``, else a bound under it.
+
+    The numba bound (``_opening_kernel.uncertain_share``: the share of edges whose
+    midpoints are not certainly inside the opening) settles most rings without the two
+    GEOS buffers (about 1 ms a ring); only a ring it leaves above the threshold is
+    measured exactly, which gives the same decision and, for a rejected ring, the
+    same share in its reason.
+    """
+    bound = float(_opening_kernel.uncertain_share(ring, half, _DOUBLED_REACH))
+    # (a bound within rounding of the threshold is measured too: sums of lengths in
+    # another order may differ in their last bits)
+    return bound if bound < _DOUBLED_SHARE - 1e-9 else _doubled_share(ring, half)
 
 
 def _doubled_share(ring: NDArray[np.float64], half: float) -> float:

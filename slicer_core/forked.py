@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 from collections.abc import Callable, Generator
 from concurrent.futures import ProcessPoolExecutor
@@ -14,6 +15,14 @@ _JOB: Callable[[int], Any] | None = None
 # out layers of unequal cost), at most ``MAX_RUN`` indices a run.
 RUNS_PER_WORKER = 16
 MAX_RUN = 16
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity: a cpuset or ``taskset`` narrows it;
+    ``os.cpu_count`` counts the machine's)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def fork_available() -> bool:

@@ -11,7 +11,6 @@ a cloud slice the whole cloud pipeline's (a minute).
 from __future__ import annotations
 
 import importlib
-import os
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ import numpy as np
 KERNEL_MODULES = (
     "slicer_core._grid",
     "slicer_core._ring_kernel",
+    "slicer_core._opening_kernel",
     "slicer_core._distance_kernel",
     "slicer_core._knn_kernel",
     "slicer_core._trace_kernel",
@@ -33,6 +33,7 @@ KERNEL_MODULES = (
     "slicer_core.tangents",
     "slicer_core.projection",
     "slicer_core._support_kernel",
+    "slicer_core._sheet_kernel",
 )
 
 Kind = Literal["mesh", "cloud"]
@@ -178,6 +179,7 @@ def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> 
     into the same disk cache, from which this one then loads them: numba compiles on
     one thread. It is stopped when this one is done (which never waits for it).
     """
+    from slicer_core.forked import usable_cpus
     from slicer_core.mesh import Mesh
     from slicer_core.parameters import CONTOURS, METHODS, Contour, Method, SliceParameters
     from slicer_core.pipeline import slice_point_cloud
@@ -186,7 +188,7 @@ def warm_up(kind: Kind | None = None, *, second_process: bool | None = None) -> 
     started = time.perf_counter()
     before = _counts()
     if second_process is None:
-        second_process = kind != "mesh" and _cpus() >= 2 and cache_is_cold("cloud")
+        second_process = kind != "mesh" and usable_cpus() >= 2 and cache_is_cold("cloud")
     second = _start_second_part() if second_process else None
     try:
         if kind != "mesh":
@@ -281,10 +283,6 @@ def compile_second_part() -> None:
 
 
 _SECOND_PART = "from slicer_core.kernels import compile_second_part; compile_second_part()"
-
-
-def _cpus() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _start_second_part() -> subprocess.Popen[str] | None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -28,14 +27,14 @@ from slicer_core.bands import (
     windows,
 )
 from slicer_core.errors import ParameterError, PointCloudError, SlicerError
-from slicer_core.forked import fork_available, forked_map
+from slicer_core.forked import fork_available, forked_map, usable_cpus
 from slicer_core.layers import height_order, plan_heights, slab_bounds, slab_faces
 from slicer_core.parameters import ResolvedParameters, SliceParameters
 from slicer_core.placement import place
 from slicer_core.projection import layer_projection
 from slicer_core.quality import result_warnings
 from slicer_core.result import Layer, SliceResult
-from slicer_core.sections import flat_outlines, layer_sections
+from slicer_core.sections import flat_outlines, layer_sections, one_sheet, sheet_stride
 from slicer_core.spacing import DEFAULT_SAMPLE, point_spacing, spacing_profile
 
 Progress = Callable[[int, int], None]
@@ -135,6 +134,9 @@ class SlicePlan:
     profile : SpacingScale or None
         With a `Rows` cloud and automatic r: turns the neighbour distances of a
         window's points into their local spacing (``local`` is then None).
+    sheet : bool
+        The cloud is one sheet over the layer plane (``sections.one_sheet``, decided
+        once for the whole cloud): every layer's curves are open surfaces.
     """
 
     cloud: NDArray[np.float64] | Rows
@@ -146,6 +148,7 @@ class SlicePlan:
     band_stops: NDArray[np.intp]
     resolved: ResolvedParameters
     profile: SpacingScale | None = None
+    sheet: bool = False
 
     @property
     def layers(self) -> int:
@@ -217,7 +220,11 @@ def _plan_sorted(
     band_starts, band_stops = starts, stops
     if resolved.section_band > thickness:
         band_starts, band_stops = slab_bounds(z, heights, resolved.section_band / 2)
-    return SlicePlan(cloud, local, heights, starts, stops, band_starts, band_stops, resolved)
+    stride = sheet_stride(len(cloud))
+    sheet = one_sheet(cloud[::stride], resolved.point_spacing, stride)
+    return SlicePlan(
+        cloud, local, heights, starts, stops, band_starts, band_stops, resolved, sheet=sheet
+    )
 
 
 def _local_spacing(
@@ -285,6 +292,8 @@ class RowsResolution:
     resolved : ResolvedParameters
     profile : SpacingScale or None
         With automatic r (see `SlicePlan`).
+    sheet : bool
+        See `SlicePlan`.
     """
 
     heights: NDArray[np.float64]
@@ -292,6 +301,7 @@ class RowsResolution:
     scale: float
     resolved: ResolvedParameters
     profile: SpacingScale | None
+    sheet: bool = False
 
     @property
     def banded(self) -> bool:
@@ -329,6 +339,7 @@ class RowsResolution:
             band_stops,
             self.resolved,
             self.profile,
+            self.sheet,
         )
 
 
@@ -369,7 +380,17 @@ def resolve_rows(
         z_offset=z_offset,
     )
     scale = max(abs(z_first), abs(z_last))
-    return RowsResolution(heights, thickness, scale, resolved, profile)
+    stride = sheet_stride(n)
+    sheet = one_sheet(_strided_rows(rows, stride), resolved.point_spacing, stride)
+    return RowsResolution(heights, thickness, scale, resolved, profile, sheet)
+
+
+def _strided_rows(rows: Rows, stride: int, window: int = WINDOW_ROWS) -> NDArray[np.float64]:
+    """Every ``stride``-th row ``(ceil(n / stride), 3)`` (``cloud[::stride]`` of the
+    sorted cloud), read window by window."""
+    n, step = len(rows), max(stride, (window // stride) * stride)
+    parts = [rows.rows(begin, min(begin + step, n))[::stride] for begin in range(0, n, step)]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
 def _rows_point_spacing(rows: Rows) -> float | None:
@@ -400,9 +421,9 @@ def slice_layers(
     """Layers ``first .. stop - 1`` of a plan; ``progress(index)`` after each one, in order.
 
     Layers are independent and their kernels release the GIL, so they are sliced on
-    ``threads`` threads (default: the CPU count, at most ``MAX_THREADS``); the result
-    does not depend on the number. An exception from ``progress`` stops the slice
-    (layers not started are dropped) and propagates.
+    ``threads`` threads (default: the CPUs this process may use, at most
+    ``MAX_THREADS``); the result does not depend on the number. An exception from
+    ``progress`` stops the slice (layers not started are dropped) and propagates.
 
     With ``processes`` of 2 or more where processes can be forked (Linux), the
     layers are sliced on that many forked processes instead (see
@@ -458,7 +479,7 @@ def _slice_range(
 ) -> list[Layer]:
     if forks > 1 and stop - first > forks:
         return _slice_forked(plan, first, stop, progress, forks)
-    count = max(1, min(threads or os.cpu_count() or 1, MAX_THREADS, stop - first))
+    count = max(1, min(threads or usable_cpus(), MAX_THREADS, stop - first))
     pool = ThreadPoolExecutor(count, thread_name_prefix="slicer-layer") if count > 1 else None
     try:
         if pool is None:
@@ -527,21 +548,7 @@ def _plan_layer(plan: SlicePlan, index: int) -> Layer:
     local = None if plan.local is None else np.asarray(plan.local[begin:end])
     slab = slice(int(plan.starts[index]) - begin, int(plan.stops[index]) - begin)
     height = float(plan.heights[index])
-    whole = _band_holds_cloud(plan, height)
-    return _slice_layer(index, height, band, slab, local, plan.resolved, whole=whole)
-
-
-def _band_holds_cloud(plan: SlicePlan, height: float) -> bool:
-    """True when the band of the layer at ``height`` reaches below the cloud's lowest point
-    and above its highest (the layers span the cloud: ``heights[0] - t/2`` is its lowest
-    height, ``heights[-1] + t/2`` at least its highest). False for a flat cloud (one
-    layer of thickness 0): it lies in its plane, with nothing above or below it."""
-    half, reach = plan.resolved.layer_thickness / 2, plan.resolved.section_band / 2
-    if half <= 0.0:
-        return False
-    return bool(
-        height - reach <= plan.heights[0] - half and height + reach >= plan.heights[-1] + half
-    )
+    return _slice_layer(index, height, band, slab, local, plan.resolved, sheet=plan.sheet)
 
 
 def assemble(parameters: ResolvedParameters, layers: Sequence[Layer]) -> SliceResult:
@@ -578,12 +585,11 @@ def _slice_layer(
     local: NDArray[np.float64] | None,
     params: ResolvedParameters,
     *,
-    whole: bool = False,
+    sheet: bool = False,
 ) -> Layer:
     projected, on_edge, spacing, flat = layer_projection(band, slab, height, local, params)
     support = np.ascontiguousarray(band[:, :2])  # (the chord check's kernels take it so)
-    columns = band if whole else None  # every column of points complete
-    contours = layer_sections(projected, on_edge, spacing, params, support=support, columns=columns)
+    contours = layer_sections(projected, on_edge, spacing, params, support=support, sheet=sheet)
     contours += flat_outlines(flat, params, sections=contours)
     correlated = band[slab]
     return Layer(index, height, len(correlated), tuple(contours), layer_error(correlated, contours))

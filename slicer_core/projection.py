@@ -92,22 +92,12 @@ def layer_projection(
         outlined apart (``flat_outlines``). A point whose edges leave the surface lies
         beside a crossing the others make (a face beside a wall rising from it, the
         belly over a leg): it is left out, not outlined as a face of its own.
-
-    A point near the plane without a virtual edge is left out too where its
-    tangent plane meets the plane farther than ``VERTICAL_SPACINGS`` local spacings
-    away in xy (a level or gently sloped surface just beside the plane: a plate's top
-    face 0.8 spacings above it, the flat underside of a body), or where no point
-    across the plane lies within R of it (a face by a wall's foot, beside no
-    crossing): its vertical projection lies that far from where the surface crosses
-    the plane, and such points smear a patch over the section and its holes (plate-0
-    at t = s, layer 12: no hole; horse t = s layer 96: a leg's ring around the belly's
-    underside) where their neighbours' edges already outline it.
     """
     spacing = np.full(len(band), params.point_spacing)
     if local is not None:
         spacing = np.maximum(spacing, local)
     slack = EDGE_SLACK_SPACINGS * params.point_spacing
-    projected, has_edge, off, level = _project(
+    projected, has_edge, off = _project(
         band, height, params.method, params.column_radius, slack, spacing
     )
     keep = has_edge.copy()
@@ -117,7 +107,7 @@ def layer_projection(
     elif params.method == "compound":
         near = np.abs(band[slab, 2] - height) <= VERTICAL_SPACINGS * params.point_spacing
         flat = band[slab][~near & ~has_edge[slab] & ~off[slab], :2]
-        keep[slab] |= near & ~level[slab]
+        keep[slab] |= near
     if not keep.all():
         projected, has_edge = projected[keep], has_edge[keep]
         local = None if local is None else local[keep]
@@ -145,12 +135,10 @@ def project_points(
     run within ``TANGENT_DEGREES`` of the tangent plane at each of its ends that has
     one (the plane of the points within ``NORMAL_SPACINGS`` spacings of it, where they
     lie on one: not at an edge or a corner of the part, nor on a wall thinner than
-    that), and cross the plane within ``OFF_SURFACE_SPACINGS`` spacings of the tangent
-    plane of the point nearest to the crossing (where it has one) and of each end's
-    (plus ``SAG_SINE`` of the crossing's distance to that end). An edge from a flat
-    face lying beside the plane to a wall rising from it runs across the corner
-    between them and crosses the plane in the air beside the wall, as far from the
-    face as the face is from the plane; an edge along
+    that), and cross the plane within ``OFF_SURFACE_SPACINGS`` spacings of that
+    tangent plane. An edge from a flat face lying beside the plane to a wall rising
+    from it runs across the corner between them and crosses the plane in the air
+    beside the wall, as far from the face as the face is from the plane; an edge along
     a steep surface that crosses the plane does neither. An edge off the surface gives
     way to the point's nearest one across the plane that is on it (within
     ``PARTNER_SPACINGS``): a point of one of two close walls whose nearest point
@@ -177,7 +165,7 @@ def project_points(
         True where the projection lies on a virtual edge (or the point on the plane);
         ``virtual-edge`` keeps only these, ``vertical`` has none but on-plane points.
     """
-    projected, has_edge, _, _ = _project(points, height, method, column_radius, edge_slack, spacing)
+    projected, has_edge, _ = _project(points, height, method, column_radius, edge_slack, spacing)
     return projected, has_edge
 
 
@@ -188,26 +176,20 @@ def _project(
     column_radius: float,
     edge_slack: float,
     spacing: NDArray[np.float64] | None,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
-    """``project_points``, and two (m,) bool: True where a point's every edge was off
-    the surface (it lies beside the plane near a crossing made by other points); True
-    where a point without an edge within ``VERTICAL_SPACINGS`` of the plane (with
-    ``spacing`` only) has a tangent plane that meets the plane farther than that many
-    spacings away in xy (see ``layer_projection``)."""
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """``project_points``, and (m,) bool: True where a point's every edge was off the
+    surface (it lies beside the plane near a crossing made by other points)."""
     if method not in ("compound", "vertical", "virtual-edge"):
         raise ParameterError(f"unknown projection method {method!r}")
     if len(points) == 0 or method == "vertical":
         on_plane = points[:, 2] == height
-        none = np.zeros_like(on_plane)
-        return np.ascontiguousarray(points[:, :2]), on_plane, none, none.copy()
-    result: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]] = (
-        _compound_kernel(
-            np.ascontiguousarray(points, dtype=np.float64),
-            float(height),
-            float(column_radius),
-            float(edge_slack),
-            np.zeros(0) if spacing is None else np.ascontiguousarray(spacing, dtype=np.float64),
-        )
+        return np.ascontiguousarray(points[:, :2]), on_plane, np.zeros_like(on_plane)
+    result: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]] = _compound_kernel(
+        np.ascontiguousarray(points, dtype=np.float64),
+        float(height),
+        float(column_radius),
+        float(edge_slack),
+        np.zeros(0) if spacing is None else np.ascontiguousarray(spacing, dtype=np.float64),
     )
     return result
 
@@ -230,23 +212,14 @@ FLATNESS = 0.25
 # against the surface ...
 JUDGED_SPACINGS = 2.0
 # ... and its intersection with the plane must lie within this many local spacings of
-# the tangent plane of the point nearest to it (and of each end's, see SAG_SINE). An
-# edge from a face lying beside the plane to a wall rising from it crosses the plane
-# as far above (or below) the face as the plane is: the face's points farther from the
-# plane than VERTICAL_SPACINGS are left out of the section, and so are their edges. (A
-# crossing in a gap of a random sample lies on the surface although the nearest point
-# may be 2.5 spacings away: measured on a sphere, the crossings of its long edges lie
-# within 0.6 spacings of their ends' tangent planes, 0.23 at the 99th percentile.) At
-# 1 spacing, a plate's top face 0.83 spacings above the plane gave its points edges to
-# the holes' walls below, crossing in the solid up to 3.6 spacings from the walls
-# (plate-0 t = s layer 12: each hole traced twice, 4 rings for 3).
-OFF_SURFACE_SPACINGS = 0.6
-# From an end's tangent plane the crossing may lie this share of its distance to that
-# end farther (the sag of a surface curved at a radius of 3 times that distance): a
-# sphere's cap in a slab 6 spacings thick sags a spacing below the tangent plane of an
-# end 3 spacings above the plane, and its edges were refused (spheres-0 patchy t = 6 s
-# layer 31: IoU 0.965 -> 0.079 with 6029169's ends-only rule; 0.993 with this one).
-SAG_SINE = math.sin(math.radians(10.0))
+# the tangent plane at each end that has one. An edge from a face lying beside the
+# plane to a wall rising from it crosses the plane as far above (or below) the face as
+# the plane is: the face's points farther from the plane than VERTICAL_SPACINGS are
+# left out of the section, and so are their edges. (A crossing in a gap of a random
+# sample lies on the surface although the nearest point may be 2.5 spacings away:
+# measured on a sphere, the crossings of its long edges lie within 0.6 spacings of
+# their ends' tangent planes, 0.23 at the 99th percentile.)
+OFF_SURFACE_SPACINGS = VERTICAL_SPACINGS
 # An edge whose ends both lie on surfaces steeper than this is not held to the slope
 # rule; on a level one (a flat face lying at the plane, noise lifting its points
 # across it) the rule stands.
@@ -259,25 +232,22 @@ def _compound_kernel(points, height, radius, slack, spacing):  # type: ignore[no
     projected = points[:, :2].copy()
     has_edge = points[:, 2] == height
     off_surface = np.zeros(points.shape[0], dtype=np.bool_)
-    level = np.zeros(points.shape[0], dtype=np.bool_)
     upper = np.flatnonzero(points[:, 2] > height)
     lower = np.flatnonzero(points[:, 2] < height)
     if len(upper) == 0 or len(lower) == 0:
-        return projected, has_edge, off_surface, level
+        return projected, has_edge, off_surface
     judged = spacing.shape[0] == points.shape[0]
     surface = _surface_grid(points, NORMAL_SPACINGS * spacing if judged else spacing)
     # a normal is computed once a point: 0 not yet, 1 known, -1 none (too few points)
     normals = np.zeros((points.shape[0], 3))
     state = np.zeros(points.shape[0], dtype=np.int8)
     rules = (height, slack, math.sin(math.radians(TANGENT_DEGREES)))
-    alone = np.ones(points.shape[0], dtype=np.bool_)  # no point across within radius
     for side, opposite in ((upper, lower), (lower, upper)):
         partner = _column_kernel(points[side], points[opposite], radius, height, True)
         for i in range(len(side)):
             if partner[i] < 0:
                 continue
             a, b = side[i], opposite[partner[i]]
-            alone[a] = False
             verdict = _edge_verdict(points, spacing, surface, normals, state, rules, a, b, False)
             if verdict == OFF_SURFACE:
                 grid = (spacing, surface, normals, state, rules)
@@ -291,28 +261,7 @@ def _compound_kernel(points, height, radius, slack, spacing):  # type: ignore[no
             projected[a, 0] = p[0] + t * (q[0] - p[0])
             projected[a, 1] = p[1] + t * (q[1] - p[1])
             has_edge[a] = True
-    if judged:
-        _level_points(points, height, spacing, surface, normals, state, has_edge, level)
-        level |= alone & ~has_edge  # (nothing across the plane near it: no crossing)
-    return projected, has_edge, off_surface, level
-
-
-@njit(cache=True, nogil=True)
-def _level_points(points, height, spacing, surface, normals, state, has_edge, level):  # type: ignore[no-untyped-def]
-    """Mark in ``level`` each point without an edge within ``VERTICAL_SPACINGS`` local
-    spacings of the plane whose tangent plane meets the plane farther than that in
-    xy, at ``|dz| |n_z| / |n_xy|`` (not a point without a tangent plane)."""
-    for a in range(points.shape[0]):
-        lift = abs(points[a, 2] - height)
-        limit = VERTICAL_SPACINGS * spacing[a]
-        if has_edge[a] or lift > limit:
-            continue
-        if state[a] == 0:
-            state[a] = 1 if _normal(points, surface, a, normals[a]) else -1
-        if state[a] < 0:
-            continue
-        n = normals[a]
-        level[a] = lift * abs(n[2]) > limit * math.sqrt(n[0] * n[0] + n[1] * n[1])
+    return projected, has_edge, off_surface
 
 
 # The verdicts on a virtual edge (``_edge_verdict``).
@@ -408,27 +357,13 @@ def _distance2(points, a, b):  # type: ignore[no-untyped-def]
 def _along_surface(points, surface, normals, state, a, b, sine, crossing, off):  # type: ignore[no-untyped-def]
     """-1 when the edge a-b leaves the tangent plane at one of its ends by more than
     the angle of ``sine``, or its ``crossing`` (x, y, z) lies farther than ``off``
-    from the tangent plane of the point nearest to it, or farther from an end's than
-    ``off`` plus ``SAG_SINE`` of its distance to that end; 1 when it lies in all and
-    both ends are steeper than ``STEEP_COSINE``; else 0 (an end without a tangent
-    plane, or a level one).
-
-    An end's tangent plane holds the crossing only as well as the surface stays on
-    it: on a curved surface an end several spacings from the plane sees the surface
-    leave it by its sag (a sphere's cap in a slab 6 spacings thick: about a spacing),
-    which is no reason to refuse an edge that crosses on it; the tangent plane where
-    the crossing is, of the point nearest to it, holds it to ``off``."""
+    from that plane; 1 when it lies in both and both are steeper than
+    ``STEEP_COSINE``; else 0 (an end without a tangent plane, or a level one)."""
     length = math.sqrt(
         (points[b, 0] - points[a, 0]) ** 2
         + (points[b, 1] - points[a, 1]) ** 2
         + (points[b, 2] - points[a, 2]) ** 2
     )
-    nearest = _nearest_point(points, surface, crossing)
-    if nearest >= 0:
-        if state[nearest] == 0:
-            state[nearest] = 1 if _normal(points, surface, nearest, normals[nearest]) else -1
-        if state[nearest] > 0 and abs(_lift(points, normals, nearest, crossing)) > off:
-            return -1
     steep = 0
     for end in (a, b):
         if state[end] == 0:
@@ -436,50 +371,14 @@ def _along_surface(points, surface, normals, state, a, b, sine, crossing, off): 
         if state[end] < 0:
             continue
         across = 0.0
-        reach = 0.0
+        lift = 0.0
         for k in range(3):
             across += normals[end, k] * (points[b, k] - points[a, k])
-            reach += (crossing[k] - points[end, k]) ** 2
-        lift = abs(_lift(points, normals, end, crossing))
-        if abs(across) > sine * length or lift > off + SAG_SINE * math.sqrt(reach):
+            lift += normals[end, k] * (crossing[k] - points[end, k])
+        if abs(across) > sine * length or abs(lift) > off:
             return -1
         steep += abs(normals[end, 2]) < STEEP_COSINE
     return 1 if steep == 2 else 0
-
-
-@njit(cache=True, nogil=True)
-def _lift(points, normals, k, at):  # type: ignore[no-untyped-def]
-    """Signed distance of ``at`` (x, y, z) from the tangent plane of point k."""
-    return (
-        normals[k, 0] * (at[0] - points[k, 0])
-        + normals[k, 1] * (at[1] - points[k, 1])
-        + normals[k, 2] * (at[2] - points[k, 2])
-    )
-
-
-@njit(cache=True, nogil=True)
-def _nearest_point(points, surface, at):  # type: ignore[no-untyped-def]
-    """The point nearest (3D) to ``at`` (x, y, z) in the cells of ``surface`` around
-    it (a cell's width, the median normal radius, in xy), -1 if none lies there."""
-    _, x0, y0, cell, nx, ny, start, items = surface
-    i0, j0 = cell_of(at[0] - cell, at[1] - cell, x0, y0, cell, nx, ny)
-    i1, j1 = cell_of(at[0] + cell, at[1] + cell, x0, y0, cell, nx, ny)
-    best = cell * cell
-    found = -1
-    for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
-            c = i * ny + j
-            for e in range(start[c], start[c + 1]):
-                q = items[e]
-                d = (
-                    (points[q, 0] - at[0]) ** 2
-                    + (points[q, 1] - at[1]) ** 2
-                    + (points[q, 2] - at[2]) ** 2
-                )
-                if d < best:
-                    best = d
-                    found = q
-    return found
 
 
 @njit(cache=True, nogil=True)

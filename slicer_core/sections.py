@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from slicer_core._sheet_kernel import second_sheets
 from slicer_core._support_kernel import nearest_index, unsupported_stretches
 from slicer_core.accuracy import distances_to_segments
 from slicer_core.auto import cluster_radius
@@ -105,12 +106,18 @@ COMPACT = 0.3
 # plane, one more than HEIGHT_FIELD_SPACINGS spacings higher or lower. Measured (8
 # neighbours, 2 spacings): lidar-simple.las 0.02, noisy synthetic terrains 0 to 0.001;
 # closed ellipsoids as flat as their band 0.53 to 0.76, one-sided scans 0.32
-# (bunny-scan) to 0.72 (pcl-colored-cloud). At most HEIGHT_FIELD_SAMPLE points are
+# (bunny-scan) to 0.72 (pcl-colored-cloud) in bands holding the whole cloud; over the
+# whole cloud (along their up axis) every other real file 0.22 (pcl-colored-cloud,
+# a nearly flat patch seen at a slant) to 1.0. At most HEIGHT_FIELD_SAMPLE points are
 # asked (every one is a neighbour).
 HEIGHT_FIELD_NEIGHBORS = 8
 HEIGHT_FIELD_SPACINGS = 2.0
 HEIGHT_FIELD_SHARE = 0.1
 HEIGHT_FIELD_SAMPLE = 20_000
+# The test is a fact of the whole cloud, decided once in the plan (see one_sheet) from
+# at most this many of its points: every k-th by height, their spacing sqrt(k) times
+# the cloud's (a thinned surface sample).
+SHEET_POINTS = 100_000
 _HEIGHT_FIELD = (
     f"{OPEN_SURFACE}: the cloud is one sheet over the layer plane (a height field seen"
     " from one side, as terrain), which bounds no solid"
@@ -126,7 +133,7 @@ def layer_sections(
     params: ResolvedParameters,
     *,
     support: NDArray[np.float64] | None = None,
-    columns: NDArray[np.float64] | None = None,
+    sheet: bool = False,
 ) -> tuple[Contour, ...]:
     """A layer's contours: closed sections forming a valid polygon set, then open curves.
 
@@ -151,10 +158,9 @@ def layer_sections(
         The xy of every point of the band (projected or not): where the data is. A
         ring that closes across a long stretch with no such point near it is an open
         surface.
-    columns : (m, 3) float64, optional
-        The band's points, given only where the band holds the whole cloud (every
-        column of points complete): where they are a height field over the plane
-        (:func:`is_height_field`), every ring is an open surface.
+    sheet : bool
+        The cloud is one sheet over the layer plane (:func:`one_sheet`, decided once
+        for the whole cloud): every curve is an open surface.
 
     Returns
     -------
@@ -167,7 +173,7 @@ def layer_sections(
         return ()
     where = projected if support is None else support
     radii = None if spacing is None else cluster_radius(spacing, params.section_band)
-    if columns is not None and is_height_field(columns, params.point_spacing):
+    if sheet:
         return _sheet_curves(projected, spacing, radii, params, where)
     rings: list[NDArray[np.float64]] = []
     members_of: list[NDArray[np.intp]] = []
@@ -255,28 +261,54 @@ def _curves_apart(
     order = np.argsort(labels, kind="stable")
     pieces = sorted(np.split(order, np.flatnonzero(np.diff(labels[order])) + 1), key=len)
     parts: list[tuple[NDArray[np.intp], TracedRing]] = []
+    walls: list[bool] = []  # an inner wall found in a part (judged by _trace_class)
     left_open = 0
     for part in reversed(pieces):
         traced_part = _trace_class(projected, group[part], radii, on_edge, params, SPLIT_DEPTH)
         left_open += sum(len(m) for m, traced in traced_part if not traced.closed)
         parts.extend(traced_part)
+        whole = traced_part[0][1].closed and len(traced_part[0][0]) == len(part)
+        walls.extend(whole and k > 0 for k in range(len(traced_part)))
         if left_open > (1.0 - APART_CLOSED) * len(group):
             return None
     if _misses_points(projected, group, parts, params):
         return None
-    wide = APART_WIDTH * params.point_spacing
-    rings = []
-    for members, traced in parts:
-        ring = traced.points
-        if not traced.closed:
-            continue
-        if 2.0 * abs(signed_area(ring)) < wide * ring_perimeter(ring):
-            return None  # a strip around a piece of an open curve, not a section
-        starts, ends = ring_edges(ring)
-        if float(np.hypot(*(ends - starts).T).max()) > CHORD_RADII * _reach(radii, members, params):
-            return None  # a walk that cut across its curve
-        rings.append(ring)
-    return parts if not valid_rings(rings).dropped else None
+    checked = []
+    for (members, traced), wall in zip(parts, walls, strict=True):
+        judged = traced.closed and not wall
+        fault = _apart_fault(traced, members, radii, params) if judged else None
+        if fault is not None:
+            # a strip or a cut across: the split is wrong where the part is large; a
+            # small one (a bit of a clump) is left open, within the share left open
+            if len(members) >= APART_PART * len(group):
+                return None
+            left_open += len(members)
+            if left_open > (1.0 - APART_CLOSED) * len(group):
+                return None
+            traced = TracedRing(traced.points, False, fault)
+        checked.append((members, traced))
+    rings = [traced.points for _, traced in checked if traced.closed]
+    return checked if not valid_rings(rings).dropped else None
+
+
+def _apart_fault(
+    traced: TracedRing,
+    members: NDArray[np.intp],
+    radii: NDArray[np.float64],
+    params: ResolvedParameters,
+) -> str | None:
+    """Why the closed ring of a part of a split class is no section, or None: a strip
+    around a piece of an open curve (narrower on average than ``APART_WIDTH``
+    spacings), or a walk that cut across its curve (a step longer than
+    ``CHORD_RADII`` radii r)."""
+    ring = traced.points
+    width = 2.0 * abs(signed_area(ring)) / ring_perimeter(ring)
+    if width < APART_WIDTH * params.point_spacing:
+        return f"a strip {width:.3g} wide beside the curves of its class, not a section"
+    starts, ends = ring_edges(ring)
+    if float(np.hypot(*(ends - starts).T).max()) > CHORD_RADII * _reach(radii, members, params):
+        return "the walk cut across the curves of its class"
+    return None
 
 
 def _assembled(
@@ -543,20 +575,46 @@ def _without_chords(
     return kept_rings, kept_members
 
 
+def sheet_stride(count: int) -> int:
+    """The k of :func:`one_sheet`'s sample of a cloud of ``count`` points: every k-th
+    point by height, at most ``SHEET_POINTS`` of them."""
+    return max(1, -(-count // SHEET_POINTS))
+
+
+def one_sheet(sample: NDArray[np.float64], spacing: float, stride: int) -> bool:
+    """True when a cloud is one sheet over the layer plane (a height field seen from one
+    side, as terrain): every layer's curves are then open surfaces, whatever the
+    layer's band holds (a height field taller than the band has rings in its lower
+    and upper layers otherwise).
+
+    Parameters
+    ----------
+    sample : (m, 3) float64
+        Every ``stride``-th point of the cloud sorted by height (see
+        :func:`sheet_stride`).
+    spacing : float
+        The cloud's point spacing (the sample's is ``sqrt(stride)`` times it).
+    stride : int
+
+    A flat cloud (no extent across the plane) is not one: its points lie in the plane
+    (an outline given as points), and the paper's rule applies.
+    """
+    if len(sample) < 2 or float(np.ptp(sample[:, 2])) <= 0.0:
+        return False
+    return is_height_field(sample, spacing * math.sqrt(stride))
+
+
 def is_height_field(points: NDArray[np.float64], spacing: float) -> bool:
     """True when ``points`` ``(n, 3)`` are one sheet over the xy plane (see
     ``HEIGHT_FIELD_SHARE``): a surface seen from one side along z, with no closed
     section. ``spacing``: the cloud's point spacing."""
-    from scipy.spatial import cKDTree  # here: scipy's import is slow, and rarely needed
-
     n = len(points)
     k = min(HEIGHT_FIELD_NEIGHBORS, n - 1)
     if k < 1:
         return False
-    asked = points[:: -(-n // HEIGHT_FIELD_SAMPLE)]
-    _, near = cKDTree(points[:, :2]).query(asked[:, :2], k + 1)
-    rise = np.abs(points[near[:, 1:], 2] - asked[:, None, 2]).max(axis=1)
-    sheets = np.count_nonzero(rise > HEIGHT_FIELD_SPACINGS * spacing)
+    asked = np.arange(0, n, -(-n // HEIGHT_FIELD_SAMPLE), dtype=np.intp)
+    xyz = np.ascontiguousarray(points, dtype=np.float64)
+    sheets = second_sheets(xyz, asked, k, HEIGHT_FIELD_SPACINGS * spacing)
     return bool(sheets < HEIGHT_FIELD_SHARE * len(asked))
 
 
@@ -868,9 +926,7 @@ def _trace_class(
     if radii is None or depth == 0 or len(members) < 6:
         return [(members, traced)]
     if traced.closed:
-        ring = traced.points
-        d = distances_to_segments(projected[members], *ring_edges(ring))
-        inside = points_in_ring(projected[members], ring)
+        inside, d = _inside_and_depth(projected[members], traced)
         inner = members[inside & (d > INNER_WALL_SPACINGS * params.point_spacing)]
         if len(inner) <= INNER_WALL_SHARE * len(members):
             return [(members, traced)]
@@ -899,6 +955,24 @@ def _trace_class(
     if len(parts) > 1 and any(ring.closed for _, ring in parts):
         return parts
     return [(members, traced)]
+
+
+def _inside_and_depth(
+    points: NDArray[np.float64], traced: TracedRing
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which of a class's points ``(m, 2)`` lie inside its closed ring, and every
+    point's distance to it ``(m,)``; what the ring's judge found is not found again."""
+    if traced.inside is None or traced.outside_depth is None:
+        return points_in_ring(points, traced.points), distances_to_segments(
+            points, *ring_edges(traced.points)
+        )
+    depth = np.empty(len(points))
+    depth[~traced.inside] = traced.outside_depth
+    if traced.inside.any():
+        depth[traced.inside] = distances_to_segments(
+            points[traced.inside], *ring_edges(traced.points)
+        )
+    return traced.inside, depth
 
 
 def _trace_subclasses(

@@ -17,6 +17,8 @@ TANGENT_NEIGHBOURS = 4
 # ... and their spread across is at most this share of their spread along (a line,
 # not a corner, a clump or two walls).
 LINEARITY = 0.25
+# ... or else of those within this share of that radius.
+NEARER = 0.5
 
 
 def curve_tangents(
@@ -43,10 +45,16 @@ def curve_tangents(
     n = len(points)
     if n == 0:
         return np.zeros((0, 2))
+    points = np.ascontiguousarray(points, dtype=np.float64)
     radii = TANGENT_SPACINGS * np.ascontiguousarray(spacing, dtype=np.float64)
-    result: NDArray[np.float64] = _tangents(
-        np.ascontiguousarray(points, dtype=np.float64), radii, TANGENT_NEIGHBOURS, LINEARITY
-    )
+    result: NDArray[np.float64] = _tangents(points, radii, TANGENT_NEIGHBOURS, LINEARITY)
+    # Where the neighbourhood holds a second curve (two walls closer than its radius)
+    # or a clump, the nearer neighbours may still lie on a line: asked again at half
+    # the radius (a thick band projects many points along each curve).
+    unknown = ~result.any(axis=1)
+    if unknown.any():
+        closer = _tangents(points, radii * NEARER, TANGENT_NEIGHBOURS, LINEARITY)
+        result[unknown] = closer[unknown]
     return result
 
 

@@ -70,11 +70,11 @@ def nest_rings(
     """
     if not rings:
         return [], []
-    polygons = [shapely.Polygon(r) for r in rings]
+    polygons = shapely.polygons(_linear_rings(rings))
     areas = np.array([abs(signed_area(r)) for r in rings])
     depth = np.zeros(len(rings), dtype=np.int64)
     tree = shapely.STRtree(polygons)
-    probes = [shapely.Point(r[0]) for r in rings]
+    probes = shapely.points(np.array([r[0] for r in rings], dtype=np.float64))
     # containers[j] contains the first vertex of ring i; only larger rings can contain.
     inner, outer = tree.query(probes, predicate="within")
     for i, j in zip(inner, outer, strict=True):
@@ -128,36 +128,55 @@ def valid_rings(rings: Sequence[NDArray[np.float64]]) -> ValidRings:
     ValidRings
     """
     dropped: list[tuple[int, str]] = []
-    candidates: list[int] = []
+    shaped: list[int] = []
     for i, ring in enumerate(rings):
         reason = _ring_fault(ring)
         if reason is None:
-            candidates.append(i)
+            shaped.append(i)
         else:
             dropped.append((i, reason))
-    kept = _disjoint(rings, candidates, dropped)
+    # the last test, for all the rings at once (one GEOS call)
+    lines = _linear_rings([rings[i] for i in shaped])
+    simple = shapely.is_simple(lines)
+    candidates = [i for i, ok in zip(shaped, simple.tolist(), strict=True) if ok]
+    dropped.extend(
+        (i, "the ring crosses itself") for i, ok in zip(shaped, simple, strict=True) if not ok
+    )
+    kept = _disjoint(rings, candidates, lines[simple], dropped)
     oriented, holes = nest_rings([rings[i] for i in kept])
     kept, oriented, holes = _valid_polygons(kept, oriented, holes, dropped)
     return ValidRings(kept, oriented, holes, sorted(dropped))
 
 
 def _ring_fault(ring: NDArray[np.float64]) -> str | None:
-    """Why ``(L, 2)`` cannot bound a section on its own, or None."""
+    """Why ``(L, 2)`` cannot bound a section on its own (but for crossing itself,
+    which `valid_rings` tests for all rings at once), or None."""
     # a ring with an area has 3 distinct points: the costly count only for flat ones
     if len(ring) < 3 or (signed_area(ring) == 0.0 and len(np.unique(ring, axis=0)) < 3):
         return "the ring has fewer than 3 distinct points"
     if abs(signed_area(ring)) <= 0.0:
         return "the ring encloses no area"
-    if not shapely.LinearRing(ring).is_simple:
-        return "the ring crosses itself"
     return None
 
 
+def _linear_rings(rings: Sequence[NDArray[np.float64]]) -> NDArray[np.object_]:
+    """``shapely.LinearRing`` of each ring ``(L_i, 2)``, L_i >= 3, made in one call."""
+    if not rings:
+        return np.empty(0, dtype=object)
+    coordinates = np.concatenate([np.asarray(r, dtype=np.float64) for r in rings])
+    owners = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    lines: NDArray[np.object_] = shapely.linearrings(coordinates, indices=owners)
+    return lines
+
+
 def _disjoint(
-    rings: Sequence[NDArray[np.float64]], candidates: list[int], dropped: list[tuple[int, str]]
+    rings: Sequence[NDArray[np.float64]],
+    candidates: list[int],
+    lines: NDArray[np.object_],
+    dropped: list[tuple[int, str]],
 ) -> list[int]:
-    """The candidates less the smaller ring of every pair that crosses or touches."""
-    lines = [shapely.LinearRing(rings[i]) for i in candidates]
+    """The candidates (their ``lines``) less the smaller ring of every pair that
+    crosses or touches."""
     if len(lines) < 2:
         return candidates
     areas = np.array([abs(signed_area(rings[i])) for i in candidates])

@@ -157,10 +157,10 @@ def _slice_banded(
 def _processes() -> int:
     """How many processes slice a cloud's layers: one per CPU this process may use, at
     most ``MAX_THREADS`` (the CLI runs no other threads, so it may fork them)."""
+    from slicer_core.forked import usable_cpus
     from slicer_core.pipeline import MAX_THREADS
 
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, min(cpus or 1, MAX_THREADS))
+    return max(1, min(usable_cpus(), MAX_THREADS))
 
 
 def _add_export_options(parser: argparse.ArgumentParser) -> None:

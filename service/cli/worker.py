@@ -24,7 +24,7 @@ def add_parser(sub: Any) -> None:
         type=positive_int,
         default=None,
         metavar="N",
-        help="jobs (or layer ranges) at a time (default: CPU count)",
+        help="jobs (or layer ranges) at a time (default: the CPUs it may use)",
     )
     parser.add_argument("--hostname", default=None, help="worker name (default: slicer@HOST:PID)")
     parser.set_defaults(run=run)
@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from service.farm.app import JOBS_QUEUE, PARTS_QUEUE, create_celery, prepare_worker_process
     from service.files import Layout
     from service.logs import configure_logging
+    from slicer_core.forked import usable_cpus
 
     settings = load_settings()
     configure_logging(settings.log_level)
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     hostname = args.hostname or f"slicer@{socket.gethostname()}:{os.getpid()}"
     argv = [
         "worker",
-        f"--concurrency={args.concurrency or os.cpu_count() or 1}",
+        f"--concurrency={args.concurrency or usable_cpus()}",
         f"--queues={JOBS_QUEUE},{PARTS_QUEUE}",
         f"--hostname={hostname}",
         f"--loglevel={settings.log_level}",

@@ -359,6 +359,7 @@ def _merge(
     from service.results import write_result_files
 
     folder = attempt_prefix(record.id, attempt)
+    merging = time.perf_counter()
     try:
         layers = split.load_parts(storage, split_prefix(record.id, attempt))
         result = split.merge(resolved, layers)  # type: ignore[arg-type]
@@ -377,6 +378,8 @@ def _merge(
     except Exception as error:
         _fail(store, record, attempt, error)
         return "failed"
+    merge_s = round(time.perf_counter() - merging, 3)
+    log.info("parts merged", extra={"job_id": record.id, "attempt": attempt, "merge_s": merge_s})
     _discard(storage, split_prefix(record.id, attempt))
     committed = store.succeed(
         record.id,

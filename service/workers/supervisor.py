@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import multiprocessing
 import os
@@ -25,8 +26,23 @@ from service.workers.spec import JobSpec
 
 log = logging.getLogger("slicer.supervisor")
 
-PRELOAD = ["service.workers.runner", "service.workers.inspect"]
+PRELOAD = ["service.workers.runner", "service.workers.inspect", "service.storage.local", "sqlite3"]
+# The PostgreSQL driver, preloaded where it is installed (the ``postgres`` extra).
+POSTGRES_DRIVER = "psycopg"
 WARMUP = "service.workers.warmup"  # preloaded last: compiles or loads the kernels
+
+
+def preloaded_modules(*, warm: bool = True) -> list[str]:
+    """The modules the forkserver imports before it forks any job process: the job's and
+    the upload check's code, every input reader, the local result store and the
+    database drivers (so that no job imports a module, and no first job compiles its
+    bytecode), then the warm-up."""
+    from slicer_core.io import reader_modules
+
+    modules = [*PRELOAD, *reader_modules()]
+    if importlib.util.find_spec(POSTGRES_DRIVER) is not None:
+        modules.append(POSTGRES_DRIVER)
+    return [*modules, WARMUP] if warm else modules
 
 
 def process_context(*, warm: bool = True) -> ForkServerContext:
@@ -36,7 +52,7 @@ def process_context(*, warm: bool = True) -> ForkServerContext:
     """
     context = multiprocessing.get_context("forkserver")
     assert isinstance(context, ForkServerContext)
-    context.set_forkserver_preload([*PRELOAD, WARMUP] if warm else PRELOAD)
+    context.set_forkserver_preload(preloaded_modules(warm=warm))
     return context
 
 

@@ -7,6 +7,8 @@ Never import this module in the API process: importing it is the warm-up.
 
 from __future__ import annotations
 
+import gc
+
 
 def _warm_up() -> str:
     from slicer_core.kernels import warm_up
@@ -18,3 +20,7 @@ def _warm_up() -> str:
 
 
 SUMMARY = _warm_up()
+# the preload's and the warm-up's objects live as long as the forkserver: out of the
+# collector's passes, each job's first full collection does not walk (and copy) them
+gc.collect()
+gc.freeze()

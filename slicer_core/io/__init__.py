@@ -42,6 +42,12 @@ _MESH_READERS: dict[str, tuple[str, str, str]] = {
 _CHUNK_ROWS = 1 << 20
 
 
+def reader_modules() -> list[str]:
+    """Every format's reader module (what a process that may read any format imports
+    ahead, e.g. the service's preloaded job processes)."""
+    return sorted({f"{__name__}.{module}" for module, _ in _READERS.values()})
+
+
 def _reader(format: str) -> Callable[[Source], RawCloud]:
     """The function that reads ``format`` (one of `FORMATS`), its module imported now."""
     module, function = _READERS[format]

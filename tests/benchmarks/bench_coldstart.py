@@ -16,6 +16,10 @@ Run from the repository root, with ``nice``, once::
 3. ``service``: ``slicer serve`` with the empty cache: seconds from the start to
    ``/readyz`` 200 (target <= 60 s), then ``--jobs`` jobs of 1M points / 200 layers one
    after the other: the first job's running time against the tenth's (target: no longer).
+   ``--services N`` starts N fresh services in turn (each with an empty cache, or with
+   ``--shared-cache`` one cache that the later ones find warm) and compares the median
+   first job with the median last job: one pair of jobs is within the jobs' spread on a
+   shared machine.
 
 The machine is shared: the load average is printed with every figure.
 """
@@ -29,6 +33,7 @@ import os
 import platform
 import resource
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -158,20 +163,24 @@ def cli(scratch: Path, bunny: Path, *extra: str) -> None:
     )
 
 
-def service(scratch: Path, jobs: int, points: int, layers: int) -> None:
-    """``slicer serve`` from an empty cache: time to ready, then ``jobs`` jobs in a row."""
+def service(scratch: Path, jobs: int, points: int, layers: int, cache: Path) -> list[float]:
+    """``slicer serve`` with the numba cache ``cache`` (empty on its first use): time to
+    ready, then ``jobs`` jobs in a row; their running times."""
     source, samples = cloud(points, seed=0)
     ply = scratch / "big.ply"
-    write_binary_ply(ply, samples)
+    if not ply.is_file():
+        write_binary_ply(ply, samples)
     port = free_port()
+    state = "empty" if not cache.is_dir() else "warm (filled by an earlier service)"
+    data = scratch / f"data-{time.monotonic_ns()}"
     env = {
         **os.environ,
-        "NUMBA_CACHE_DIR": str(scratch / "serve-cache"),
-        "SLICER_DATA_DIR": str(scratch / "data"),
+        "NUMBA_CACHE_DIR": str(cache),
+        "SLICER_DATA_DIR": str(data),
         "SLICER_WORKERS": "1",
         "SLICER_LOG_LEVEL": "WARNING",
     }
-    print(f"\n3. service: slicer serve, empty NUMBA_CACHE_DIR, SLICER_WORKERS=1 ({load()})")
+    print(f"\n3. service: slicer serve, {state} NUMBA_CACHE_DIR, SLICER_WORKERS=1 ({load()})")
     url = f"http://127.0.0.1:{port}"
     started = time.perf_counter()
     process = subprocess.Popen(
@@ -233,6 +242,7 @@ def service(scratch: Path, jobs: int, points: int, layers: int) -> None:
             f"   first / last = {first / last:.2f} (target <= 1: {verdict}); "
             f"median {sorted(durations)[len(durations) // 2]:.2f} s"
         )
+        return durations
     finally:
         os.killpg(process.pid, signal.SIGTERM)
         try:
@@ -255,6 +265,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=10)
     parser.add_argument("--points", type=int, default=1_000_000)
     parser.add_argument("--layers", type=int, default=200)
+    parser.add_argument(
+        "--services", type=int, default=1, help="fresh services in turn, each with --jobs jobs"
+    )
+    parser.add_argument(
+        "--shared-cache",
+        action="store_true",
+        help="one numba cache for every service (the later ones start warm), not one each",
+    )
     args = parser.parse_args(argv)
     print(machine())
     commit = subprocess.run(
@@ -273,8 +291,28 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(f"\n2. CLI: skipped, {bunny} not found")
         if not args.skip_service:
-            service(scratch, args.jobs, args.points, args.layers)
+            runs = []
+            for number in range(args.services):
+                name = "serve-cache" if args.shared_cache else f"serve-cache-{number}"
+                runs.append(service(scratch, args.jobs, args.points, args.layers, scratch / name))
+            if len(runs) > 1:
+                spread(runs)
     return 0
+
+
+def spread(runs: list[list[float]]) -> None:
+    """The first jobs of fresh services against their last jobs, over every service."""
+    firsts, lasts = [run[0] for run in runs], [run[-1] for run in runs]
+    ratios = [first / last for first, last in zip(firsts, lasts, strict=True)]
+    median = statistics.median
+    verdict = "met" if median(firsts) <= median(lasts) else "MISSED"
+    print(
+        f"\n   {len(runs)} fresh services: first jobs {', '.join(f'{s:.2f}' for s in firsts)} s "
+        f"(median {median(firsts):.2f}), last jobs {', '.join(f'{s:.2f}' for s in lasts)} s "
+        f"(median {median(lasts):.2f}); first / last per service: median "
+        f"{median(ratios):.2f} (target <= 1: {verdict}); every job's median "
+        f"{median([s for run in runs for s in run]):.2f} s ({load()})"
+    )
 
 
 if __name__ == "__main__":

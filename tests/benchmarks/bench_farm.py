@@ -3,7 +3,11 @@
 1. One synthetic cloud of ``--points`` points (a binary PLY of a seeded tube) sliced
    into ``--layers`` layers, split into ranges of ``--split-layers``: wall time from
    submission to ``succeeded`` with 1 and with 2 ``slicer worker --concurrency 1``
-   processes (upload time is printed apart).
+   processes (upload time is printed apart), then where it went (from the workers'
+   logs: the plan step, each part, the merge) and the CPU seconds of the workers.
+   Each worker is pinned to a CPU of its own (``--no-pin``: not), as a worker host of
+   one CPU: unpinned, the single worker slices its parts on threads on both CPUs of
+   this machine, so the ratio would mix the farm's scaling with the threads' gain.
 2. A small job (3000 points, 8 layers) ``--repeat`` times: submission-to-succeeded
    time through the embedded pool and through Celery (a warm worker), median and the
    difference (the Celery path's overhead).
@@ -17,6 +21,9 @@ every process it started.
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -74,23 +81,69 @@ def big_cloud(args: argparse.Namespace, root: Path, redis_url: str) -> None:
     print(f"cloud: {args.points:,} points, {cloud.stat().st_size / 1e6:.0f} MB binary PLY")
     parameters = f'{{"layers": {args.layers}}}'
     parts = -(-args.layers // args.split_layers)
+    cpus = sorted(os.sched_getaffinity(0))
+    runs = {}
     for workers in (1, 2):
         data = root / f"big-{workers}"
         farm = Farm(data, f"sqlite:///{data / 'jobs.sqlite3'}", redis_url, args.split_layers)
         farm.lease_s = 60.0
         overrides: dict[str, Any] = {"max_points": 100_000_000, "job_timeout_s": 7200.0}
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        since = time.time()
         with ExitStack() as stack:
-            for _ in range(workers):
-                stack.enter_context(worker_process(farm))
+            for number in range(workers):
+                pin = None if args.no_pin else {cpus[number % len(cpus)]}
+                stack.enter_context(worker_process(farm, cpus=pin))
             live = stack.enter_context(live_server(farm.settings(**overrides)))
             # the upload of a big cloud (and its check) outlasts the test client's 30 s
             # on a loaded machine
             live.client.timeout = httpx.Timeout(args.timeout)
             times = run_job(live, cloud, parameters, timeout=args.timeout)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, stopped
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        runs[workers] = times["run"]
+        pinned = "unpinned" if args.no_pin else "each on a CPU of its own"
         print(
-            f"{workers} worker process(es): {times['run']:.1f} s from submission to succeeded "
-            f"({args.layers} layers in {parts} parts; upload and check {times['upload']:.1f} s)"
+            f"{workers} worker process(es), {pinned}: {times['run']:.1f} s from submission "
+            f"to succeeded ({args.layers} layers in {parts} parts; upload and check "
+            f"{times['upload']:.1f} s; load {load()})"
         )
+        print(f"  {timeline(root, since)}; workers' CPU {cpu:.1f} s (with their start)")
+    print(f"2 workers / 1 worker: {runs[1] / runs[2]:.2f}x (target >= 1.7x)")
+
+
+def load() -> str:
+    return " ".join(f"{value:.1f}" for value in os.getloadavg())
+
+
+def timeline(folder: Path, since: float) -> str:
+    """The plan step, the parts and the merge of a run started at ``since`` (epoch
+    seconds), from the logs of its workers (``worker-*.log`` in ``folder`` written since)."""
+    plan: list[float] = []
+    parts: list[list[float]] = []
+    merge: list[float] = []
+    for log in sorted(folder.glob("worker-*.log")):
+        if log.stat().st_mtime < since:
+            continue
+        own = []
+        for line in log.read_text(errors="replace").splitlines():
+            try:
+                record = json.loads(line)
+            except ValueError:
+                continue
+            message = str(record.get("message", ""))
+            if "merge_s" in record:
+                merge.append(float(record["merge_s"]))
+            elif " succeeded in " in message:
+                seconds = float(message.split(" succeeded in ")[1].split("s:")[0])
+                (plan if "slicer.run_job" in message else own).append(seconds)
+        if own:
+            parts.append(own)
+    listed = "; ".join(", ".join(f"{s:.1f}" for s in own) for own in parts)
+    return (
+        f"plan step {sum(plan):.1f} s, parts by worker {listed} s (the last with the "
+        f"merge, {sum(merge):.1f} s)"
+    )
 
 
 def overhead(args: argparse.Namespace, root: Path, redis_url: str) -> None:
@@ -129,6 +182,7 @@ def main() -> int:
     parser.add_argument("--timeout", type=float, default=1800.0)
     parser.add_argument("--skip-big", action="store_true")
     parser.add_argument("--skip-small", action="store_true")
+    parser.add_argument("--no-pin", action="store_true", help="workers on every CPU")
     parser.add_argument("--keep", type=Path, help="work in this folder and keep it (logs)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="slicer-bench-farm-") as folder:

@@ -155,3 +155,24 @@ def test_a_forked_file_slice_equals_in_memory_and_leaves_no_thread(
     )
     assert threading.active_count() == before
     assert result_to_dict(result) == result_to_dict(expected)
+
+
+def test_banded_equals_in_memory_on_a_terrain_taller_than_its_band(tmp_path: Path) -> None:
+    """The one-sheet fact of a cloud (``sections.one_sheet``) read from the store's rows,
+    every k-th by height, as from the sorted array: the same open contour lines."""
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(0.0, 100.0, (12_000, 2))
+    relief = 5.0 * np.sin(xy[:, 0] / 15.0) * np.cos(xy[:, 1] / 20.0)
+    path = tmp_path / "terrain.ply"
+    path.write_bytes(ply_bytes(np.column_stack([xy, relief]), dtype="f8", faces=False))
+    result = _assert_same(path, SliceParameters(layers=30), tmp_path)
+    assert not any(layer.sections for layer in result.layers)
+
+
+def test_every_kth_row_is_read_window_by_window() -> None:
+    from slicer_core.pipeline import _strided_rows
+
+    points = np.random.default_rng(3).random((1_003, 3))
+    for stride, window in ((1, 100), (7, 50), (7, 3), (400, 1_000_000)):
+        got = _strided_rows(ArrayRows(points), stride, window=window)
+        assert np.array_equal(got, points[::stride]), (stride, window)

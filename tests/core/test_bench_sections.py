@@ -119,12 +119,7 @@ def test_figures_above_a_sane_floor(run: Run, case: tuple[str, str, float]) -> N
 # Measured on surface (over ccbdd46), 10 sampled layers a case (flip these as the targets are met).
 NOT_YET = {
     ("plate-0", "patchy", 3.0): "issue 9: 8x patchy density + noise, IoU 0.88, count 90%",
-    ("tubes-0", "clean", 6.0): "issue 9: IoU 0.979, count right 80% (walls of touching tubes)",
-    (
-        "tubes-0",
-        "clean",
-        1.0,
-    ): "issue 9: IoU 0.959, count right 90% (a 2 s wall with noise between its faces)",
+    ("tubes-0", "clean", 6.0): "issue 9: IoU 0.980, count right 90% (tube ends in the band)",
 }
 
 

@@ -177,3 +177,32 @@ def test_a_corner_stays_one_class_with_tangents() -> None:
         lateral=np.full(len(points), 0.75),
     )
     assert len(np.unique(labels)) == 1
+
+
+def _circle(cx: float, radius: float, rng: np.random.Generator) -> np.ndarray:
+    """Samples of a circle about 0.4 apart, with gaps of about 5 every 8 along it."""
+    s = np.arange(0.0, 2 * np.pi * radius, 0.4)
+    s = s[(s % 8.0) < 3.0]
+    angles = s / radius
+    xy = np.c_[cx + radius * np.cos(angles), radius * np.sin(angles)]
+    return xy + rng.normal(scale=0.03, size=xy.shape)
+
+
+def test_two_nearly_touching_circles_are_two_classes_with_tangents() -> None:
+    # Two tubes' walls 4 apart at their nearest, samples with gaps of 5: r = 7 joins
+    # them; a step from one to the other where each circle goes on is refused (before
+    # 1 class: steps across the gap at 30 to 60 degrees to both tangents were taken).
+    rng = np.random.default_rng(3)
+    points = np.vstack([_circle(0.0, 20.0, rng), _circle(34.0, 10.0, rng)])
+    radii = np.full(len(points), 7.0)
+    assert len(np.unique(classify_points(points, cluster_distance=7.0, radii=radii))) == 1
+    labels = classify_points(
+        points,
+        cluster_distance=7.0,
+        radii=radii,
+        tangents=curve_tangents(points, np.full(len(points), 0.5)),
+        lateral=np.full(len(points), 0.75),
+    )
+    first = len(_circle(0.0, 20.0, np.random.default_rng(3)))
+    assert len(np.unique(labels)) == 2
+    assert len(np.unique(labels[:first])) == 1 and len(np.unique(labels[first:])) == 1

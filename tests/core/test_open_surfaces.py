@@ -229,3 +229,53 @@ def test_regression_lidar_terrain_gives_no_ring_and_no_sliver(shared_data: Path)
     for contour in sheet:  # along the points: no step across the tile
         steps = np.hypot(*np.diff(np.asarray(contour.points), axis=0).T)
         assert steps.max() < 20 * spacing
+
+
+def _terrain(n: int, seed: int, relief: float) -> np.ndarray:
+    """A 100 x 100 tile of hills and valleys ``relief`` high, noise 0.1 (a height field)."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, 100.0, (n, 2))
+    return np.column_stack([xy, _relief(xy, relief) + rng.normal(0.0, 0.1, n)])
+
+
+def _relief(xy: np.ndarray, relief: float) -> np.ndarray:
+    return relief * np.sin(xy[:, 0] / 15.0) * np.cos(xy[:, 1] / 20.0)
+
+
+@pytest.mark.parametrize("layers", [40, 200])
+def test_regression_a_height_field_taller_than_its_band_gives_open_contour_lines(
+    layers: int,
+) -> None:
+    # A tile of terrain 10 high sliced across its height (band 2.8): the one-sheet rule
+    # (07d0e1c) asked for the whole cloud in the layer's band, so every layer of this
+    # tile kept rings (40 of 40 layers, 99 closed; 196 of 200 layers, 317 closed):
+    # contour lines closed around hills and valleys, and chords across the tile. The
+    # cloud is one sheet over the plane, decided once for the cloud: every layer open.
+    cloud = _terrain(20_000, seed=8, relief=5.0)
+    result = slice_point_cloud(cloud, SliceParameters(layers=layers, z_origin="source"))
+    assert result.parameters.section_band < 0.5 * np.ptp(cloud[:, 2])  # taller than the band
+    assert not any(layer.sections for layer in result.layers)
+    lines = [(layer.z, c) for layer in result.layers for c in layer.contours]
+    assert len(lines) >= layers
+    spacing = result.parameters.point_spacing
+    for z, contour in lines:
+        assert (contour.reason or "").startswith("open surface: the cloud is one sheet")
+        points = np.asarray(contour.points)
+        steps = np.hypot(*np.diff(points, axis=0).T)
+        assert steps.max() < 20 * spacing, "a step across the tile"  # (measured 16.3)
+        # along the data: each vertex where the terrain is at the layer's height, within
+        # the noise (0.1) and the band's spread (measured 0.50 at most)
+        assert np.abs(_relief(points, 5.0) - z).max() < 0.7
+
+
+def test_a_closed_body_taller_than_its_band_keeps_its_sections() -> None:
+    # The cloud-level one-sheet fact leaves closed bodies alone, flat or not: a flat
+    # ellipsoid (its share of points with a second sheet over them 0.82) and a half
+    # cylinder seen from one side lying down (a dome, 0.56) are not one sheet.
+    body = slice_point_cloud(_ellipsoid(6000, 8, (50.0, 30.0, 10.0)), SliceParameters(layers=40))
+    assert body.parameters.section_band < 10.0  # of a body 20 tall
+    inner = [layer for layer in body.layers if 2 <= layer.index < 38]
+    assert all(layer.sections == 1 for layer in inner)
+    dome = _half_cylinder(6000, seed=21)[:, [0, 2, 1]]
+    lying = slice_point_cloud(dome, SliceParameters(layers=40))
+    assert not any("one sheet" in (c.reason or "") for lay in lying.layers for c in lay.contours)

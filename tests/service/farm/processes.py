@@ -104,14 +104,27 @@ def _stop_group(process: subprocess.Popen[bytes], *, grace: float = 20.0) -> Non
         process.wait(10)
 
 
+# Runs argv[2:] with Python on the CPUs listed in argv[1] (the affinity is kept by exec).
+_PINNED = (
+    "import os, sys; os.sched_setaffinity(0, {int(c) for c in sys.argv[1].split(',')}); "
+    "os.execv(sys.executable, [sys.executable, *sys.argv[2:]])"
+)
+
+
 @contextmanager
-def worker_process(farm: Farm, *, concurrency: int = 1) -> Iterator[subprocess.Popen[bytes]]:
-    """``slicer worker --concurrency N``, ready to take jobs when this yields."""
+def worker_process(
+    farm: Farm, *, concurrency: int = 1, cpus: set[int] | None = None
+) -> Iterator[subprocess.Popen[bytes]]:
+    """``slicer worker --concurrency N``, ready to take jobs when this yields; with
+    ``cpus``, it and its processes run on those CPUs only (a worker host that size)."""
     log = farm.data_dir.parent / f"worker-{time.monotonic_ns()}.log"
     env = farm.env(SLICER_LOG_LEVEL="INFO")
+    command = ["-m", "service.cli", "worker", "--concurrency", str(concurrency)]
+    if cpus is not None:
+        command = ["-c", _PINNED, ",".join(str(c) for c in sorted(cpus)), *command]
     with open(log, "wb") as output:
         process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "worker", "--concurrency", str(concurrency)],
+            [sys.executable, *command],
             cwd=REPO,
             env=env,
             start_new_session=True,
