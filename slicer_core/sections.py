@@ -81,6 +81,19 @@ SUPPORT_SPACINGS = 1.5
 # share of a ring that crust cannot close either is a gap in a closed curve (0.05 to
 # 0.16 on tubes-0 at t = 6 s, the patchy plate and tubes): the walk's ring stands.
 CLOSED_GAP_SHARE = 0.2
+# A long edge over band points that do not cross the plane there (a one-sided scan's
+# surface curving away within the band: the ear of bunny-scan.ply, layer 34 of 40,
+# closed by an edge of 28 spacings, 0.34 of its ring; pcl-milk.pcd layer 0, 0.36)
+# is a chord too when the layer's own section points (where the surface crosses the
+# plane) nearer to it than to the ring's other edges leave a stretch of
+# CROSSING_GAP_SPACINGS local spacings and CLOSED_GAP_SHARE of the ring's perimeter
+# without one. The band's points alone left those edges 0.94 and 0.6 of
+# CHORD_GAP_SPACINGS; their stretches without section points: 7.6 local spacings
+# (pcl-milk, 40 layers, layer 0), 5.2 (200 layers, layer 1), ...
+CROSSING_GAP_SPACINGS = 4.0
+# ... and only an edge this many times longer than the ring's median edge is asked (a
+# small section of a few samples, all its edges a fifth of its perimeter, is not).
+CHORD_STEPS = 3.0
 OPEN_SURFACE = "open surface"
 # A point tolerates a class partner this many local spacings off its curve's tangent
 # line (the scatter of a section's samples across the curve; walls 4 apart stay apart).
@@ -100,6 +113,13 @@ STRIP_SPACINGS = 12.0
 # ... if the class spans at least this many class radii r.
 OPEN_EXTENT = 3.0
 COMPACT = 0.3
+# ... unless its every ring is narrower on average than this many spacings (a sliver
+# that would print as a solid wall): crust then says whether the points close. The
+# left ear of bunny-scan.ply (200 layers, layer 179) was a V seen from the front,
+# walked out and back: a ring 1.2 spacings wide of a class 40 across (its reach, 0.9
+# of its points' radii, 16 spacings; r 8). The small sections of dragon.ply's claws,
+# a few spacings across, stay rings.
+STRIP_SLIVER_SPACINGS = 2.0
 # A cloud is a height field over the layer plane (terrain seen from above, a relief)
 # when its points have no second sheet above or below them: fewer than
 # HEIGHT_FIELD_SHARE of them have, among their HEIGHT_FIELD_NEIGHBORS nearest in the
@@ -194,7 +214,7 @@ def layer_sections(
             else:
                 open_contours.append(_open(traced.points, len(members), traced.reason))
     rings, members_of = _without_chords(
-        projected, rings, members_of, spacing, params, where, open_contours
+        projected, rings, members_of, spacing, params, where, open_contours, crossing=projected
     )
     keep = _crossing(projected, rings, members_of, on_edge, params, open_contours)
     sizes = [len(members_of[i]) for i in keep]
@@ -423,7 +443,13 @@ def _open_curves(
         ):
             return []
     reach = _reach(radii, group, params)
-    if len(group) < 3 or _is_small_and_compact(projected[group], OPEN_EXTENT * reach):
+    if len(group) < 3:
+        return []
+    # A class too small to tell open from closed keeps its ring; where every ring is a
+    # sliver (a walk out and back along an open curve, or a section as thin as the
+    # data), "small" is against the walk's step r, not the class's reach.
+    small = OPEN_EXTENT * (params.cluster_distance if _all_slivers(parts, params) else reach)
+    if _is_small_and_compact(projected[group], small):
         return []
     local = params.point_spacing if spacing is None else spacing[group]
     curves = reconstruct_curves(projected[group], CRUST_SAMPLE_SPACINGS * local)
@@ -453,6 +479,18 @@ def _open_curves(
         for line, reason in zip(curves.polylines, curves.reasons, strict=True)
     ]
     return _open_pieces(lines, projected[group], local, support, OPEN_SURFACE, len(group), reach)
+
+
+def _all_slivers(
+    parts: list[tuple[NDArray[np.intp], TracedRing]], params: ResolvedParameters
+) -> bool:
+    """True when the walk made a ring and every ring is narrower on average than
+    ``STRIP_SLIVER_SPACINGS``."""
+    rings = [traced.points for _, traced in parts if traced.closed]
+    thin = STRIP_SLIVER_SPACINGS * params.point_spacing
+    return bool(rings) and all(
+        2.0 * abs(signed_area(ring)) < thin * ring_perimeter(ring) for ring in rings
+    )
 
 
 def _split_long(line: NDArray[np.float64], reach: float) -> list[NDArray[np.float64]]:
@@ -539,6 +577,8 @@ def _without_chords(
     params: ResolvedParameters,
     support: NDArray[np.float64],
     open_contours: list[Contour],
+    *,
+    crossing: NDArray[np.float64] | None = None,
 ) -> tuple[list[NDArray[np.float64]], list[NDArray[np.intp]]]:
     """The rings that close along their data; the others are rebuilt or opened.
 
@@ -550,11 +590,12 @@ def _without_chords(
     and the other rings are reported open (reason "open surface"). Where crust finds
     no such ring and the stretch is shorter than ``CLOSED_GAP_SHARE`` of the ring's
     perimeter, the data is a closed curve with a gap, and the walk's ring stands.
+    ``crossing``: the layer's section points (see :func:`_chord`).
     """
     kept_rings, kept_members = [], []
     for ring, members in zip(rings, members_of, strict=True):
         local = params.point_spacing if spacing is None else spacing[members]
-        chord = _chord(ring, projected[members], local, params, support)
+        chord = _chord(ring, projected[members], local, params, support, crossing)
         if chord is None:
             kept_rings.append(ring)
             kept_members.append(members)
@@ -562,7 +603,7 @@ def _without_chords(
         gap, edge = chord
         reason = f"{OPEN_SURFACE}: closing it would cross a gap of {gap:.3g}"
         opened: list[Contour] = []
-        rebuilt = _rebuilt(projected, members, local, params, support, reason, opened)
+        rebuilt = _rebuilt(projected, members, local, params, support, reason, opened, crossing)
         if not rebuilt and gap < CLOSED_GAP_SHARE * ring_perimeter(ring):
             rebuilt = [(ring, members)]
         elif rebuilt is None:  # too few points for crust: the ring cut at its chord
@@ -666,6 +707,7 @@ def _rebuilt(
     support: NDArray[np.float64],
     reason: str,
     open_contours: list[Contour],
+    crossing: NDArray[np.float64] | None = None,
 ) -> list[tuple[NDArray[np.float64], NDArray[np.intp]]] | None:
     """A class whose ring has a chord, rebuilt by crust: its rings without a chord,
     each with the class points nearest to it; its other curves appended to
@@ -677,7 +719,7 @@ def _rebuilt(
     """
     points = projected[members]
     curves = reconstruct_curves(points, CRUST_SAMPLE_SPACINGS * np.asarray(local))
-    closes = [_closes(line, points, local, params, support) for line in curves.polylines]
+    closes = [_closes(line, points, local, params, support, crossing) for line in curves.polylines]
     rings = [*curves.rings, *(line for line, c in zip(curves.polylines, closes, strict=True) if c)]
     lines = [line for line, c in zip(curves.polylines, closes, strict=True) if not c]
     if not rings and not lines:
@@ -689,7 +731,8 @@ def _rebuilt(
     for i, ring in enumerate(rings):
         mine = nearest == i
         part = members[mine]
-        if len(part) and _chord(ring, projected[part], _part(local, mine), params, support) is None:
+        chord = _chord(ring, projected[part], _part(local, mine), params, support, crossing)
+        if len(part) and chord is None:
             kept.append((ring, part))
         else:
             open_contours.append(_open(np.vstack([ring, ring[:1]]), len(part), reason))
@@ -734,20 +777,90 @@ def _gaps(
     return list(zip(judged.tolist(), gaps.tolist(), scale.tolist(), strict=True))
 
 
+def _missing(
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    judged: NDArray[np.intp],
+    points: NDArray[np.float64],
+    local: NDArray[np.float64] | float,
+    support: NDArray[np.float64],
+    crossing: NDArray[np.float64] | None,
+    perimeter: float,
+) -> list[tuple[int, float, float, bool]]:
+    """``(i, gap, s, chord)`` for each judged edge ``i`` of a ring (every edge
+    ``starts``-``ends`` ``(L, 2)``, of ``perimeter``): its stretch across missing data,
+    its local spacing ``s`` and whether it is a chord (:func:`_gaps`' stretch longer
+    than ``CHORD_GAP_SPACINGS`` local spacings).
+
+    An edge the band supports but that spans ``CLOSED_GAP_SHARE`` of the perimeter is
+    measured again against the layer's section points ``crossing`` ``(k, 2)`` that lie
+    nearer to it than to any other edge of the ring (:func:`_longest_gap` between
+    their feet and its ends, the ring's own vertices): the band's points near it may
+    be a surface curving away above or below the plane (one side of a scan), and the
+    section points near its ends the ring's own sides meeting it at an acute corner,
+    rather than a section along the edge. It is a chord where that stretch is longer
+    than ``CROSSING_GAP_SPACINGS`` local spacings and ``CLOSED_GAP_SHARE`` of the
+    perimeter.
+    """
+    lengths = np.hypot(*(ends - starts).T)
+    # (the ring's usual step: a chord stands out among the steps along the data)
+    usual = CHORD_STEPS * float(np.median(lengths)) if len(lengths) else 0.0
+    judged_gaps = []
+    for i, gap, s in _gaps(starts, ends, judged, points, local, support):
+        chord = gap > CHORD_GAP_SPACINGS * s
+        length = float(lengths[i])
+        recheck = length >= max(CLOSED_GAP_SHARE * perimeter, usual)
+        if not chord and crossing is not None and recheck:
+            width = SUPPORT_SPACINGS * s
+            own = _own_points(starts, ends, i, crossing, width)
+            across = _longest_gap(starts[i], ends[i], own, width)
+            if across > CROSSING_GAP_SPACINGS * s and across >= CLOSED_GAP_SHARE * perimeter:
+                gap, chord = across, True
+        judged_gaps.append((i, gap, s, chord))
+    return judged_gaps
+
+
+def _own_points(
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    edge: int,
+    points: NDArray[np.float64],
+    width: float,
+) -> NDArray[np.float64]:
+    """The ``points`` ``(k, 2)`` within ``width`` of the box of edge ``edge`` of the
+    segments ``starts``-``ends`` ``(L, 2)`` that lie nearer to it than to every other."""
+    a, b = starts[edge], ends[edge]
+    low, high = np.minimum(a, b) - width, np.maximum(a, b) + width
+    near = points[np.all((points >= low) & (points <= high), axis=1)]
+    if len(near) == 0:
+        return near
+    mine = distances_to_segments(near, a[None, :], b[None, :])
+    others = np.arange(len(starts)) != edge
+    theirs = distances_to_segments(near, starts[others], ends[others])
+    return np.ascontiguousarray(near[mine < theirs])
+
+
 def _closes(
     line: NDArray[np.float64],
     points: NDArray[np.float64],
     local: NDArray[np.float64] | float,
     params: ResolvedParameters,
     support: NDArray[np.float64],
+    crossing: NDArray[np.float64] | None = None,
 ) -> bool:
     """True when a crust polyline ``(m, 2)`` closes into a ring: the band supports the
     segment between its ends (no stretch of ``CHORD_GAP_SPACINGS`` where the surface
-    does not cross the plane) and the ring is simple and no sliver."""
+    does not cross the plane, judged as :func:`_chord` judges a ring's edges) and the
+    ring is simple and no sliver."""
     if len(line) < 3:
         return False
-    ((_, gap, scale),) = _gaps(line[-1:], line[:1], np.zeros(1, np.intp), points, local, support)
-    if gap > CHORD_GAP_SPACINGS * scale:
+    starts, ends = ring_edges(line)
+    closing = np.array([len(line) - 1], dtype=np.intp)
+    perimeter = ring_perimeter(line)
+    ((_, _, _, chord),) = _missing(
+        starts, ends, closing, points, local, support, crossing, perimeter
+    )
+    if chord:
         return False
     if not shapely.LinearRing(line).is_simple:
         return False
@@ -768,6 +881,7 @@ def _chord(
     local: NDArray[np.float64] | float,
     params: ResolvedParameters,
     support: NDArray[np.float64],
+    crossing: NDArray[np.float64] | None = None,
 ) -> tuple[float, int] | None:
     """The longest stretch of ``ring`` where the surface does not cross the plane and
     the index of its edge, or None when there is none of ``CHORD_GAP_SPACINGS`` local
@@ -777,14 +891,19 @@ def _chord(
     steps between a section's samples). An edge's local spacing is the larger of its
     ends' (each the spacing of the class point ``points`` nearest to it); a stretch
     counts where the band has no point within ``SUPPORT_SPACINGS`` of it (see
-    :func:`_unsupported`).
+    :func:`_unsupported`), or, on an edge of ``CLOSED_GAP_SHARE`` of the ring's
+    perimeter, where the layer has no section point (``crossing``, see
+    :func:`_missing`).
     """
     starts, ends = ring_edges(ring)
     lengths = np.hypot(*(ends - starts).T)
     long = np.flatnonzero(lengths > params.cluster_distance)
     worst, chord = 0.0, None
-    for i, gap, s in _gaps(starts, ends, long, points, local, support):
-        if gap > CHORD_GAP_SPACINGS * s and gap / s > worst:
+    perimeter = float(lengths.sum())
+    for i, gap, s, is_chord in _missing(
+        starts, ends, long, points, local, support, crossing, perimeter
+    ):
+        if is_chord and gap / s > worst:
             worst, chord = gap / s, (gap, i)
     return chord
 

@@ -132,12 +132,14 @@ def test_regression_one_sided_scans_are_not_closed_across_their_unseen_side(
     # were closed by a straight chord across the side the scanner never saw: the band's
     # points within r of the chord (the V's own arms, a surface curving away) counted
     # as data under it. The warnings say so (item 5: "is this a surface scan?").
-    for name, most in (("pcl-milk.pcd", 1), ("bunny-scan.ply", 2)):
+    # Then (a6df504) layer 0 of pcl-milk and layer 34 of bunny-scan were still closed by
+    # a chord over band points of the surface curving away (see the next test).
+    for name in ("pcl-milk.pcd", "bunny-scan.ply"):
         result, spacing = _real_slice(shared_data, name, 40)
         closed = [layer.index for layer in result.layers if layer.sections]
-        assert len(closed) <= most, (name, closed)
+        assert not closed, (name, closed)
         question = [w for w in result.warnings if "is this a surface scan" in w]
-        assert question and f"only {len(closed)} of 40 layers" in question[0], result.warnings
+        assert question and question[0].startswith("no layer has a closed section"), question
         assert any("no closed boundary (open surface)" in w for w in result.warnings)
         for layer in result.layers:
             if layer.index in closed or not layer.contours:
@@ -279,3 +281,36 @@ def test_a_closed_body_taller_than_its_band_keeps_its_sections() -> None:
     dome = _half_cylinder(6000, seed=21)[:, [0, 2, 1]]
     lying = slice_point_cloud(dome, SliceParameters(layers=40))
     assert not any("one sheet" in (c.reason or "") for lay in lying.layers for c in lay.contours)
+
+
+@pytest.mark.parametrize(
+    ("name", "layers", "before", "most"),
+    [
+        ("bunny-scan.ply", 40, [34], 0),
+        ("bunny-scan.ply", 200, [158, 161, 166, 170, 173, 175, 178, 179, 180], 0),
+        ("pcl-milk.pcd", 40, [0], 0),
+        ("pcl-milk.pcd", 200, [1, 2, 3], 3),
+    ],
+)
+def test_regression_a_chord_over_a_surface_curving_away_does_not_close_a_scan(
+    shared_data: Path, name: str, layers: int, before: list[int], most: int
+) -> None:
+    # a6df504: bunny-scan's ear, seen from the front, a U closed by a straight chord of
+    # 28 spacings across its unseen back (layer 34 of 40; the same at layer 175 of 200),
+    # and pcl-milk's carton (layer 0 of 40, a V): the band held points of the surface
+    # curving away above or below the plane near the chord, and its section points
+    # near the chord's ends were the ring's own sides meeting it at an acute angle, so
+    # no stretch without data was long enough. 17 of bunny-scan's 200 layers had a ring
+    # (layers 158 to 180, its ears; 6 of pcl-milk's), slivers among them (a V walked
+    # out and back, 1.2 spacings wide: bunny-scan layer 179). Those layers now give the
+    # points as open polylines along the data; pcl-milk keeps three small rings of 6
+    # to 16 points (layers 162, 198, 199 of 200: too small to tell open from closed).
+    result, spacing = _real_slice(shared_data, name, layers)
+    closed = [layer.index for layer in result.layers if layer.sections]
+    assert len(closed) <= most and not set(closed) & set(before), closed
+    for index in before:
+        contours = result.layers[index].contours
+        assert contours and all((c.reason or "").startswith("open surface") for c in contours)
+        for contour in contours:  # along the points: no chord left in a polyline
+            steps = np.hypot(*np.diff(np.asarray(contour.points), axis=0).T)
+            assert steps.max() < 20 * spacing, (index, steps.max() / spacing)
