@@ -731,11 +731,15 @@ def _rebuilt(
     for i, ring in enumerate(rings):
         mine = nearest == i
         part = members[mine]
-        chord = _chord(ring, projected[part], _part(local, mine), params, support, crossing)
-        if len(part) and chord is None:
-            kept.append((ring, part))
-        else:
-            open_contours.append(_open(np.vstack([ring, ring[:1]]), len(part), reason))
+        chord = None
+        if len(part):
+            chord = _chord(ring, projected[part], _part(local, mine), params, support, crossing)
+            if chord is None:
+                kept.append((ring, part))
+                continue
+        # open: cut at its chord (a polyline along the data), else back to its start
+        line = np.vstack([ring, ring[:1]]) if chord is None else np.roll(ring, -(chord[1] + 1), 0)
+        open_contours.append(_open(line, len(part), reason))
     open_contours.extend(_open_pieces(lines, points, local, support, reason, len(members)))
     return kept
 

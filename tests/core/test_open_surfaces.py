@@ -314,3 +314,12 @@ def test_regression_a_chord_over_a_surface_curving_away_does_not_close_a_scan(
         for contour in contours:  # along the points: no chord left in a polyline
             steps = np.hypot(*np.diff(np.asarray(contour.points), axis=0).T)
             assert steps.max() < 20 * spacing, (index, steps.max() / spacing)
+    # A crust ring with a chord is opened at its chord: it was given back to its start,
+    # chord and all (bunny-scan layers 159 and 169 of 200: steps of 23 and 25 spacings).
+    for layer in result.layers:
+        for contour in layer.contours:
+            points = np.asarray(contour.points)
+            if contour.closed or len(points) < 3 or not np.array_equal(points[0], points[-1]):
+                continue
+            steps = np.hypot(*np.diff(points, axis=0).T)
+            assert steps.max() < 20 * spacing, (layer.index, steps.max() / spacing)
