@@ -92,12 +92,22 @@ def layer_projection(
         outlined apart (``flat_outlines``). A point whose edges leave the surface lies
         beside a crossing the others make (a face beside a wall rising from it, the
         belly over a leg): it is left out, not outlined as a face of its own.
+
+    A point near the plane without a virtual edge is left out too where its
+    tangent plane meets the plane farther than ``VERTICAL_SPACINGS`` local spacings
+    away in xy (a level or gently sloped surface just beside the plane: a plate's top
+    face 0.8 spacings above it, the flat underside of a body), or where no point
+    across the plane lies within R of it (a face by a wall's foot, beside no
+    crossing): its vertical projection lies that far from where the surface crosses
+    the plane, and such points smear a patch over the section and its holes (plate-0
+    at t = s, layer 12: no hole; horse t = s layer 96: a leg's ring around the belly's
+    underside) where their neighbours' edges already outline it.
     """
     spacing = np.full(len(band), params.point_spacing)
     if local is not None:
         spacing = np.maximum(spacing, local)
     slack = EDGE_SLACK_SPACINGS * params.point_spacing
-    projected, has_edge, off = _project(
+    projected, has_edge, off, level = _project(
         band, height, params.method, params.column_radius, slack, spacing
     )
     keep = has_edge.copy()
@@ -107,7 +117,7 @@ def layer_projection(
     elif params.method == "compound":
         near = np.abs(band[slab, 2] - height) <= VERTICAL_SPACINGS * params.point_spacing
         flat = band[slab][~near & ~has_edge[slab] & ~off[slab], :2]
-        keep[slab] |= near
+        keep[slab] |= near & ~level[slab]
     if not keep.all():
         projected, has_edge = projected[keep], has_edge[keep]
         local = None if local is None else local[keep]
@@ -165,7 +175,7 @@ def project_points(
         True where the projection lies on a virtual edge (or the point on the plane);
         ``virtual-edge`` keeps only these, ``vertical`` has none but on-plane points.
     """
-    projected, has_edge, _ = _project(points, height, method, column_radius, edge_slack, spacing)
+    projected, has_edge, _, _ = _project(points, height, method, column_radius, edge_slack, spacing)
     return projected, has_edge
 
 
@@ -176,20 +186,26 @@ def _project(
     column_radius: float,
     edge_slack: float,
     spacing: NDArray[np.float64] | None,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
-    """``project_points``, and (m,) bool: True where a point's every edge was off the
-    surface (it lies beside the plane near a crossing made by other points)."""
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """``project_points``, and two (m,) bool: True where a point's every edge was off
+    the surface (it lies beside the plane near a crossing made by other points); True
+    where a point without an edge within ``VERTICAL_SPACINGS`` of the plane (with
+    ``spacing`` only) has a tangent plane that meets the plane farther than that many
+    spacings away in xy (see ``layer_projection``)."""
     if method not in ("compound", "vertical", "virtual-edge"):
         raise ParameterError(f"unknown projection method {method!r}")
     if len(points) == 0 or method == "vertical":
         on_plane = points[:, 2] == height
-        return np.ascontiguousarray(points[:, :2]), on_plane, np.zeros_like(on_plane)
-    result: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]] = _compound_kernel(
-        np.ascontiguousarray(points, dtype=np.float64),
-        float(height),
-        float(column_radius),
-        float(edge_slack),
-        np.zeros(0) if spacing is None else np.ascontiguousarray(spacing, dtype=np.float64),
+        none = np.zeros_like(on_plane)
+        return np.ascontiguousarray(points[:, :2]), on_plane, none, none.copy()
+    result: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]] = (
+        _compound_kernel(
+            np.ascontiguousarray(points, dtype=np.float64),
+            float(height),
+            float(column_radius),
+            float(edge_slack),
+            np.zeros(0) if spacing is None else np.ascontiguousarray(spacing, dtype=np.float64),
+        )
     )
     return result
 
@@ -232,22 +248,25 @@ def _compound_kernel(points, height, radius, slack, spacing):  # type: ignore[no
     projected = points[:, :2].copy()
     has_edge = points[:, 2] == height
     off_surface = np.zeros(points.shape[0], dtype=np.bool_)
+    level = np.zeros(points.shape[0], dtype=np.bool_)
     upper = np.flatnonzero(points[:, 2] > height)
     lower = np.flatnonzero(points[:, 2] < height)
     if len(upper) == 0 or len(lower) == 0:
-        return projected, has_edge, off_surface
+        return projected, has_edge, off_surface, level
     judged = spacing.shape[0] == points.shape[0]
     surface = _surface_grid(points, NORMAL_SPACINGS * spacing if judged else spacing)
     # a normal is computed once a point: 0 not yet, 1 known, -1 none (too few points)
     normals = np.zeros((points.shape[0], 3))
     state = np.zeros(points.shape[0], dtype=np.int8)
     rules = (height, slack, math.sin(math.radians(TANGENT_DEGREES)))
+    alone = np.ones(points.shape[0], dtype=np.bool_)  # no point across within radius
     for side, opposite in ((upper, lower), (lower, upper)):
         partner = _column_kernel(points[side], points[opposite], radius, height, True)
         for i in range(len(side)):
             if partner[i] < 0:
                 continue
             a, b = side[i], opposite[partner[i]]
+            alone[a] = False
             verdict = _edge_verdict(points, spacing, surface, normals, state, rules, a, b, False)
             if verdict == OFF_SURFACE:
                 grid = (spacing, surface, normals, state, rules)
@@ -261,7 +280,39 @@ def _compound_kernel(points, height, radius, slack, spacing):  # type: ignore[no
             projected[a, 0] = p[0] + t * (q[0] - p[0])
             projected[a, 1] = p[1] + t * (q[1] - p[1])
             has_edge[a] = True
-    return projected, has_edge, off_surface
+    if judged:
+        _level_points(points, height, spacing, surface, normals, state, has_edge, level, projected)
+        level |= alone & ~has_edge  # (nothing across the plane near it: no crossing)
+    return projected, has_edge, off_surface, level
+
+
+@njit(cache=True, nogil=True)
+def _level_points(points, height, spacing, surface, normals, state, has_edge, level, projected):  # type: ignore[no-untyped-def]
+    """Each point without an edge within ``VERTICAL_SPACINGS`` local spacings of the
+    plane that has a tangent plane is moved in ``projected`` to where that meets the
+    plane, nearest in xy (``|dz| |n_z| / |n_xy|`` away), or marked in ``level`` where
+    that lies farther than ``LEVEL_SPACINGS`` local spacings (a level surface)."""
+    for a in range(points.shape[0]):
+        lift = points[a, 2] - height
+        if has_edge[a] or abs(lift) > VERTICAL_SPACINGS * spacing[a]:
+            continue
+        if state[a] == 0:
+            state[a] = 1 if _normal(points, surface, a, normals[a]) else -1
+        if state[a] < 0:
+            continue
+        n = normals[a]
+        across = n[0] * n[0] + n[1] * n[1]
+        if abs(lift * n[2]) > LEVEL_SPACINGS * spacing[a] * math.sqrt(across):
+            level[a] = True
+            continue
+        # along the tangent plane's steepest line down (or up) to the plane
+        projected[a, 0] = points[a, 0] + lift * n[2] * n[0] / across
+        projected[a, 1] = points[a, 1] + lift * n[2] * n[1] / across
+
+
+# A point beside the plane without an edge whose tangent plane meets the plane farther
+# than this many local spacings away lies on a level surface (see layer_projection).
+LEVEL_SPACINGS = 3.0
 
 
 # The verdicts on a virtual edge (``_edge_verdict``).

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from slicer_core.errors import ParameterError
+from slicer_core.parameters import ResolvedParameters
 from slicer_core.projection import (
     _eigenvector,
     _nearest_column_neighbour,
     _two_least_eigenvalues,
+    layer_projection,
     merge_close,
     merge_groups,
     project_points,
@@ -429,3 +431,45 @@ def test_the_closed_form_eigen_solution_is_numpys() -> None:
             normal = np.zeros(3)
             assert _eigenvector(packed, least, normal)
             assert abs(normal @ vectors[:, 0]) == pytest.approx(1.0, abs=1e-9)
+
+
+def _resolved(step: float, thickness: float, radius: float) -> ResolvedParameters:
+    return ResolvedParameters(
+        method="compound",
+        layer_thickness=thickness,
+        build_direction=(0.0, 0.0, 1.0),
+        column_radius=radius,
+        cluster_distance=8 * step,
+        neighbors=12,
+        stop_distance=step / 2,
+        point_spacing=step,
+        section_band=thickness,
+    )
+
+
+def test_a_level_face_just_beside_the_plane_is_no_patch_of_the_section() -> None:
+    # plate-0 at t = s, layer 12: the plate's top face 0.8 spacings above the plane was
+    # projected vertically over the whole section, its holes filled; horse t = s layer 96:
+    # the belly's underside just above the plane made a leg's ring around it.
+    step = 0.05
+    face = _grid_plane(step, 1.0, 11)
+    face = face[np.hypot(face[:, 0], face[:, 1]) > 0.3]  # a through-hole of radius 0.3
+    face = np.c_[face, np.full(len(face), 0.8 * step)]
+    angle = np.random.default_rng(12).uniform(0, 2 * np.pi, 2000)
+    height = np.random.default_rng(13).uniform(-4 * step, 0.8 * step, 2000)
+    bore = np.c_[0.3 * np.cos(angle), 0.3 * np.sin(angle), height]  # the hole's wall
+    band = np.vstack([face, bore])
+    band = band[np.argsort(band[:, 2], kind="stable")]
+    params = _resolved(step, 2 * step, 5 * step)
+    projected, on_edge, _, _ = layer_projection(
+        band, slice(0, len(band)), 0.0, np.full(len(band), step), params
+    )
+    radius = np.hypot(projected[:, 0], projected[:, 1])
+    # The face's points are left out but for a few by the hole's rim (no tangent plane
+    # at the corner, and edges from there still cross in the solid, within a few
+    # spacings of the wall), so every point lines the hole's wall: ...
+    assert np.count_nonzero(~on_edge) < 0.1 * len(projected)
+    assert np.abs(radius - 0.3).max() < 5 * step
+    assert np.quantile(np.abs(radius - 0.3), 0.9) < step
+    # ... not the face's 2 500 points that filled the section and its hole
+    assert 100 < len(projected) < 1000
